@@ -1,0 +1,249 @@
+"""Dispatcher and Navigator protocols and the policy registry.
+
+A **dispatcher** decides which robot serves which order; a **navigator**
+decides which move each robot makes toward its goal. Both get a read-only
+:class:`~whsim.world.WorldView` and return decisions; the engine applies them.
+
+Policies are found by name. The built-in ones are listed below; any
+installed package can add more through the entry-point groups
+``whsim.dispatchers`` and ``whsim.navigators`` (``name = "module:Class"``).
+On the command line a policy is ``NAME`` or ``NAME:key=value;key=value``,
+e.g. ``asnas-swap:chaining=true``; values are converted to the type of the
+parameter's default.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import cache
+from importlib.metadata import entry_points
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from whsim.errors import PolicyNotFound, PolicyParamError, did_you_mean
+
+if TYPE_CHECKING:
+    from whsim.world import WorldView
+
+__all__ = [
+    "Dispatcher",
+    "Navigator",
+    "PolicyContext",
+    "PolicySpec",
+    "available_dispatchers",
+    "available_navigators",
+    "make_dispatcher",
+    "make_navigator",
+    "parse_policy_spec",
+]
+
+DEFAULT_NAVIGATOR = "shortest-path"
+
+# Built-in policies: name -> "module:attribute", imported only when used.
+_BUILTIN: dict[str, dict[str, str]] = {
+    "dispatcher": {
+        "asnas": "policies.dispatch.asnas:Asnas",
+        "asnas-swap": "policies.dispatch.asnas:AsnasSwap",
+        "random": "policies.dispatch.random:RandomDispatcher",
+    },
+    "navigator": {
+        "shortest-path": "policies.navigation.shortest_path:ShortestPath",
+    },
+}
+_GROUPS = {"dispatcher": "whsim.dispatchers", "navigator": "whsim.navigators"}
+
+
+@dataclass(frozen=True)
+class PolicyContext:
+    """What a policy may know about the day besides the world view.
+
+    Attributes:
+        idle_return: Idle robots park at the nearest entrance (``fleet.idle``).
+        horizon: Steps in the day.
+        day: 1-based day number.
+        scenario_name: The scenario's name.
+    """
+
+    idle_return: bool
+    horizon: int
+    day: int
+    scenario_name: str = ""
+
+
+@runtime_checkable
+class Dispatcher(Protocol):
+    """Decides which robot serves which order.
+
+    ``assign`` is called every fleet tick; it returns, for each robot, the
+    order it should serve next or ``-1``. It may reassign a robot on its way.
+    Set ``needs_every_tick = True`` for a dispatcher that acts even when no
+    order waits (otherwise the engine skips idle stretches of the day).
+    """
+
+    name: ClassVar[str]
+    needs_every_tick: ClassVar[bool]
+
+    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        """Start a day: the world is fresh; ``rng`` is this policy's own stream."""
+        ...
+
+    def assign(self, view: WorldView) -> np.ndarray:
+        """The order (id) each robot serves next, or -1."""
+        ...
+
+
+@runtime_checkable
+class Navigator(Protocol):
+    """Decides each robot's move for one tick, given its goal cell."""
+
+    name: ClassVar[str]
+
+    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        """Start a day."""
+        ...
+
+    def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
+        """One :class:`~whsim.layout.Action` per robot."""
+        ...
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """A policy name with its parameters, as written on the command line."""
+
+    name: str
+    params: Mapping[str, Any]
+
+    def __str__(self) -> str:
+        if not self.params:
+            return self.name
+        return self.name + ":" + ";".join(f"{k}={_fmt(v)}" for k, v in self.params.items())
+
+
+def _fmt(v: Any) -> str:
+    return str(v).lower() if isinstance(v, bool) else str(v)
+
+
+def parse_policy_spec(spec: str, params: Mapping[str, Any] | None = None) -> PolicySpec:
+    """Split ``NAME:key=value;key=value`` into a :class:`PolicySpec`.
+
+    ``params`` (e.g. from a scenario's ``params:``) come first; the spec's own
+    ``key=value`` pairs override them. Values stay strings here; they are
+    converted when the policy is built.
+    """
+    name, _, rest = spec.strip().partition(":")
+    merged: dict[str, Any] = dict(params or {})
+    for item in filter(None, (p.strip() for p in rest.split(";"))):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise PolicyParamError(
+                f"policy {spec!r}: parameter {item!r} must be written key=value "
+                f"(e.g. {name}:chaining=true)"
+            )
+        merged[key.strip()] = value.strip()
+    return PolicySpec(name.strip(), merged)
+
+
+@cache
+def _registry(kind: str) -> dict[str, str]:
+    table = dict(_BUILTIN[kind])
+    for ep in entry_points(group=_GROUPS[kind]):
+        table.setdefault(ep.name, ep.value)
+    return table
+
+
+def _load(kind: str, name: str) -> type:
+    table = _registry(kind)
+    if name not in table:
+        raise PolicyNotFound(
+            f"unknown {kind} {name!r}.{did_you_mean(name, table)} "
+            f"Known {kind}s: {', '.join(sorted(table))} (see `whsim policies`)"
+        )
+    module, _, attr = table[name].partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def _doc_line(target: str) -> str:
+    module, _, attr = target.partition(":")
+    try:
+        obj = getattr(importlib.import_module(module), attr)
+    except Exception as exc:  # a broken plug-in must not break the listing
+        return f"(cannot load: {exc})"
+    doc = inspect.getdoc(obj) or ""
+    return doc.splitlines()[0] if doc else ""
+
+
+def available_dispatchers() -> dict[str, str]:
+    """Name -> one-line description of every dispatcher (built-in and plug-in)."""
+    return {n: _doc_line(t) for n, t in sorted(_registry("dispatcher").items())}
+
+
+def available_navigators() -> dict[str, str]:
+    """Name -> one-line description of every navigator (built-in and plug-in)."""
+    return {n: _doc_line(t) for n, t in sorted(_registry("navigator").items())}
+
+
+def dispatcher_names() -> list[str]:
+    """Names of all dispatchers, without importing them."""
+    return sorted(_registry("dispatcher"))
+
+
+def navigator_names() -> list[str]:
+    """Names of all navigators, without importing them."""
+    return sorted(_registry("navigator"))
+
+
+def _coerce(policy: str, key: str, value: Any, default: Any) -> Any:
+    if not isinstance(value, str) or default is None or isinstance(default, str):
+        return value
+    try:
+        if isinstance(default, bool):
+            low = value.lower()
+            if low in ("true", "yes", "1", "on"):
+                return True
+            if low in ("false", "no", "0", "off"):
+                return False
+            raise ValueError
+        return type(default)(value)
+    except ValueError:
+        raise PolicyParamError(
+            f"policy {policy!r}: {key}={value!r} is not a valid "
+            f"{type(default).__name__} (default {_fmt(default)})"
+        ) from None
+
+
+def _build(kind: str, spec: str | PolicySpec) -> Any:
+    if isinstance(spec, str):
+        spec = parse_policy_spec(spec)
+    cls = _load(kind, spec.name)
+    sig = inspect.signature(cls)
+    accepted = {
+        k: p.default
+        for k, p in sig.parameters.items()
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    }
+    kwargs = {}
+    for key, value in spec.params.items():
+        if key not in accepted:
+            hint = did_you_mean(key, accepted)
+            known = ", ".join(accepted) or "none"
+            raise PolicyParamError(
+                f"{kind} {spec.name!r} has no parameter {key!r}.{hint} Its parameters: {known}"
+            )
+        default = accepted[key]
+        kwargs[key] = _coerce(spec.name, key, value, None if default is inspect._empty else default)
+    return cls(**kwargs)
+
+
+def make_dispatcher(spec: str | PolicySpec) -> Dispatcher:
+    """Build a dispatcher from ``NAME`` or ``NAME:key=value;...``."""
+    return _build("dispatcher", spec)
+
+
+def make_navigator(spec: str | PolicySpec) -> Navigator:
+    """Build a navigator from ``NAME`` or ``NAME:key=value;...``."""
+    return _build("navigator", spec)

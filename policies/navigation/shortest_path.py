@@ -1,0 +1,159 @@
+"""The shortest-path navigator: follow the static distance field."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from policies.base import PolicyContext
+from whsim.layout import UNREACHABLE, Action
+from whsim.world import NO_ORDER, WorldView
+
+__all__ = ["ShortestPath"]
+
+_STAY = int(Action.STAY)
+_MOVES = (int(Action.UP), int(Action.DOWN), int(Action.LEFT), int(Action.RIGHT))
+_TIE_BREAK = np.arange(4)
+
+
+class ShortestPath:
+    """Follow the BFS distance field to the goal; wait when blocked, side-step after patience.
+
+    Each robot takes a move that lowers its distance to its goal, preferring
+    a cell that is free right now (no robot at capacity, no human), then the
+    action order up, down, left, right. The navigator plans the fleet
+    jointly, so it sees head-on conflicts before the world refuses them: a
+    robot on an entrance with room waits for the robot coming in; otherwise
+    the higher-id robot steps aside (to the free neighbour nearest its goal),
+    or the lower-id one if the higher cannot. A robot blocked ``patience``
+    steps in a row (``fleet.patience``) side-steps to a random free neighbour,
+    which breaks the remaining deadlocks at the cost of detours. With
+    ``give_way``, an idle robot standing on the cell a blocked robot needs
+    steps aside (so a robot parked at a full entrance lets a loaded one in).
+
+    Args:
+        give_way: Idle robots step aside for blocked working robots.
+    """
+
+    name: ClassVar[str] = "shortest-path"
+
+    def __init__(self, give_way: bool = True) -> None:
+        self.give_way = give_way
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        """Take the day's policy stream (used only for side-steps after patience)."""
+        self._rng = rng
+
+    def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
+        """One action per robot toward ``goals``."""
+        cells = view.robot_cell
+        acts = np.zeros(view.n_robots, dtype=np.int64)
+        active = goals != cells
+        if not active.any():
+            return acts
+        layout = view.layout
+        full = (view.occupancy >= view.cell_capacity) | view.human_at
+        idx = active.nonzero()[0]
+        here = cells[idx]
+        nb = layout.neighbors[here, 1:]
+        dist = layout.move_distances(goals[idx], here)
+        # Lexicographic key: distance, then "cell taken now", then action order.
+        key = dist.astype(np.int64) * 16 + full[nb] * 8 + _TIE_BREAK
+        best = np.argmin(key, axis=1)
+        ok = dist[np.arange(len(idx)), best] < UNREACHABLE
+        acts[idx[ok]] = best[ok] + 1
+
+        if view.n_robots > 1:
+            self._head_on(view, goals, cells, acts, full)
+            if view.blocked_streak.max() >= view.patience:
+                stuck = idx[view.blocked_streak[idx] >= view.patience]
+                for robot in stuck.tolist():
+                    acts[robot] = self._random_side_step(layout.neighbors[cells[robot]], full)
+            if self.give_way:
+                self._give_way(view, cells, acts, active, full)
+        return acts
+
+    def _head_on(
+        self,
+        view: WorldView,
+        goals: np.ndarray,
+        cells: np.ndarray,
+        acts: np.ndarray,
+        full: np.ndarray,
+    ) -> None:
+        nbrs = view.layout.neighbors
+        tgt = nbrs[cells, acts]
+        moving = acts != _STAY
+        if not view.occupancy[tgt[moving]].any():
+            return  # nobody heads for a robot's cell: no head-on pair
+        pair = (tgt[:, None] == cells[None, :]) & (cells[:, None] == tgt[None, :])
+        pair &= moving[:, None] & moving[None, :]
+        if not pair.any():
+            return
+        is_ent = view.layout.is_entrance
+        for i, j in zip(*np.nonzero(np.triu(pair, 1)), strict=True):
+            i, j = int(i), int(j)
+            # On an entrance with room the other robot can come in if we wait.
+            for a, b in ((i, j), (j, i)):
+                c = cells[a]
+                if is_ent[c] and view.occupancy[c] < view.cell_capacity[c]:
+                    acts[a] = _STAY
+                    break
+            else:
+                for a, b in ((j, i), (i, j)):
+                    step = self._step_aside(view, goals[a], cells[a], cells[b], tgt, full)
+                    if step != _STAY:
+                        acts[a] = step
+                        break
+                else:
+                    acts[i] = acts[j] = _STAY
+            tgt = nbrs[cells, acts]
+
+    @staticmethod
+    def _step_aside(
+        view: WorldView, goal: int, cell: int, other: int, tgt: np.ndarray, full: np.ndarray
+    ) -> int:
+        nb = view.layout.neighbors[cell]
+        best, best_d = _STAY, UNREACHABLE + 1
+        for a in _MOVES:
+            c = nb[a]
+            if c < 0 or c == other or full[c] or np.any(tgt == c):
+                continue
+            d = view.layout.distance(c, goal)
+            if d < best_d:
+                best, best_d = a, d
+        return best
+
+    def _random_side_step(self, neighbours: np.ndarray, full: np.ndarray) -> int:
+        options = [a for a in _MOVES if neighbours[a] >= 0 and not full[neighbours[a]]]
+        if not options:
+            return _STAY
+        return options[int(self._rng.integers(len(options)))]
+
+    def _give_way(
+        self,
+        view: WorldView,
+        cells: np.ndarray,
+        acts: np.ndarray,
+        active: np.ndarray,
+        full: np.ndarray,
+    ) -> None:
+        if not view.blocked_streak.any():
+            return
+        waiting = active & (view.blocked_streak > 0) & (acts != _STAY)
+        if not waiting.any():
+            return
+        nbrs = view.layout.neighbors
+        wanted = nbrs[cells[waiting], acts[waiting]]
+        idle = (~active) & (view.robot_load == NO_ORDER) & (view.robot_order == NO_ORDER)
+        movers = np.flatnonzero(idle & np.isin(cells, wanted))
+        if len(movers) == 0:
+            return
+        avoid = set(wanted.tolist()) | set(cells[active].tolist())
+        for robot in movers.tolist():
+            nb = nbrs[cells[robot]]
+            options = [a for a in _MOVES if nb[a] >= 0 and not full[nb[a]] and nb[a] not in avoid]
+            if options:
+                acts[robot] = options[int(self._rng.integers(len(options)))]

@@ -1,0 +1,426 @@
+"""The SimPy day: arrivals, humans and the fleet tick driving one World.
+
+Time unit: one step (``scenario.step_seconds`` seconds, 1 s by default); a
+day is ``scenario.horizon`` steps (64,800 = 18 h in seed 000).
+
+Processes, in the order SimPy runs them at equal times:
+
+* **humans** move one cell per step at each integer time (random walk);
+* **fleet** ticks at integer times: the dispatcher assigns, the navigator
+  picks moves, the world resolves and applies them (pickups and drop-offs
+  are stamped at the end of the tick, ``t + 1``);
+* **arrivals** add orders at their (continuous) arrival times; an order
+  arriving in ``(t - 1, t)`` is seen by the tick at ``t``.
+
+When no robot has anything to do and no order waits, the fleet process
+sleeps until the next arrival instead of ticking through the quiet stretch.
+Nothing changes in such ticks (robots idle, no policy draws randomness), so
+the tables are identical to ticking every step (tested), and a seed-replica
+day costs a fraction of its 64,800 ticks.
+
+Randomness: ``SeedSequence(scenario.seed, spawn_key=(k,))`` is day k's seed
+(k = 1..N), i.e. the k-th child of the scenario seed; its children are the
+streams for arrivals, class assignment, humans, the dispatcher and the
+navigator, in that order. Arrivals are drawn before the day starts, from
+their own stream, so every policy sees the same orders on day k.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+import simpy
+
+from policies.base import (
+    DEFAULT_NAVIGATOR,
+    Dispatcher,
+    Navigator,
+    PolicyContext,
+    PolicySpec,
+    make_dispatcher,
+    make_navigator,
+    parse_policy_spec,
+)
+from whsim.demand import Arrivals, assign_class_cells, draw_arrivals
+from whsim.layout import Layout
+from whsim.metrics import ORDER_LOG_COLUMNS, DayResult, RunResult
+from whsim.world import OrderStatus, World
+
+if TYPE_CHECKING:
+    from whsim.scenario import Scenario
+
+__all__ = [
+    "DayEngine",
+    "DayStreams",
+    "day_streams",
+    "default_start_cells",
+    "policy_label",
+    "resolve_policies",
+    "simulate",
+    "simulate_day",
+]
+
+STREAMS = ("arrivals", "classes", "humans", "dispatcher", "navigator")
+
+
+@dataclass(frozen=True)
+class DayStreams:
+    """The independent random streams of one day (see the module docstring)."""
+
+    arrivals: np.random.Generator
+    classes: np.random.Generator
+    humans: np.random.Generator
+    dispatcher: np.random.Generator
+    navigator: np.random.Generator
+    seed_sequence: np.random.SeedSequence
+
+
+def day_streams(seed: int, day: int) -> DayStreams:
+    """Day ``day``'s streams from the scenario seed (day 0 = run-wide draws)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(day,))
+    gens = [np.random.default_rng(child) for child in ss.spawn(len(STREAMS))]
+    return DayStreams(*gens, seed_sequence=ss)
+
+
+def default_start_cells(layout: Layout, robots: int, entrance_capacity: int | None) -> np.ndarray:
+    """Robots start on the entrances, round-robin, as far as they hold them.
+
+    Robots that do not fit (``entrance_capacity``) start on the free cells
+    nearest an entrance (lowest cell id on ties).
+    """
+    cap = entrance_capacity or robots
+    slots = [int(e) for _ in range(cap) for e in layout.entrances][:robots]
+    if len(slots) < robots:
+        others = np.flatnonzero(~layout.is_entrance)
+        order = np.lexsort((others, layout.entrance_distance[others]))
+        slots += others[order][: robots - len(slots)].tolist()
+    if len(slots) < robots:
+        raise ValueError(f"{robots} robots do not fit on the {layout.n_cells} cells")
+    return np.array(slots, dtype=np.int64)
+
+
+def _cells_of(layout: Layout, pairs: list) -> np.ndarray:
+    return np.array([layout.cell_at(int(r), int(c)) for r, c in pairs], dtype=np.int64)
+
+
+class DayEngine:
+    """One simulated day of a scenario under a dispatcher and a navigator.
+
+    Args:
+        scenario: The resolved scenario.
+        day: 1-based day number (selects the day's seed).
+        dispatcher: Decides assignments.
+        navigator: Decides moves.
+        skip_idle: Sleep through stretches with nothing to do (identical
+            results; False ticks every step, for tests and learning envs).
+
+    Use :meth:`run` for a whole day, or :meth:`run_until` to advance it
+    step by step (the Gymnasium envs do), then :meth:`result`.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        day: int,
+        dispatcher: Dispatcher,
+        navigator: Navigator,
+        *,
+        skip_idle: bool = True,
+    ) -> None:
+        self.scenario = scenario
+        self.day = day
+        self.dispatcher = dispatcher
+        self.navigator = navigator
+        self.skip_idle = skip_idle and not getattr(dispatcher, "needs_every_tick", False)
+        self.horizon = int(scenario.horizon)
+        self.layout = layout = scenario.build_layout()
+        self.streams = streams = day_streams(scenario.seed, day)
+        fleet = scenario.fleet
+        self.idle_return = fleet.idle == "return"
+
+        # Which cells belong to which class today.
+        explicit = scenario.explicit_class_cells(layout)
+        if explicit is not None:
+            self.class_cells = explicit
+        else:
+            rng = streams.classes
+            if scenario.demand.reshuffle == "never":
+                rng = day_streams(scenario.seed, 0).classes
+            self.class_cells = assign_class_cells(
+                scenario.demand_cells(layout), scenario.class_cell_counts(layout), rng
+            )
+        rate = scenario.demand.orders_per_hour * scenario.step_seconds / 3600.0
+        self.arrivals: Arrivals = draw_arrivals(
+            rate,
+            self.horizon,
+            [c.orders for c in scenario.demand.classes],
+            self.class_cells,
+            streams.arrivals,
+        )
+
+        if fleet.start is not None:
+            start = _cells_of(layout, fleet.start)
+        else:
+            start = default_start_cells(layout, fleet.robots, fleet.entrance_capacity)
+        humans = scenario.humans
+        if humans.count and humans.start is not None:
+            human_cells = _cells_of(layout, humans.start)
+        elif humans.count:
+            pool = np.flatnonzero(~layout.is_entrance)
+            pool = pool[~np.isin(pool, start)]
+            human_cells = np.sort(streams.humans.choice(pool, size=humans.count, replace=False))
+        else:
+            human_cells = np.empty(0, dtype=np.int64)
+
+        self.world = World(
+            layout,
+            start,
+            entrance_capacity=fleet.entrance_capacity,
+            patience=fleet.patience,
+            human_cells=human_cells,
+            expected_orders=len(self.arrivals) + 16,
+        )
+        context = PolicyContext(
+            idle_return=self.idle_return,
+            horizon=self.horizon,
+            day=day,
+            scenario_name=scenario.name,
+        )
+        dispatcher.reset(self.world.view, streams.dispatcher, context)
+        navigator.reset(self.world.view, streams.navigator, context)
+
+        self.ticks = 0
+        self.decision_seconds = 0.0
+        self._next_tick = 0  # the next fleet tick to compute
+        self._wake: simpy.Event | None = None
+        self._wall = 0.0
+        self.env = simpy.Environment()
+        if len(human_cells):
+            self.env.process(self._humans())
+        self.env.process(self._fleet())
+        self.env.process(self._arrivals())
+
+    # -------------------------------------------------------------- processes
+    def _humans(self):
+        rng = self.streams.humans
+        n = len(self.world.view.human_cell)
+        for _ in range(self.horizon):
+            self.world.move_humans(rng.integers(1, 5, size=n))
+            yield self.env.timeout(1)
+
+    def _arrivals(self):
+        env, world = self.env, self.world
+        arr = self.arrivals
+        for t, cell, cls in zip(arr.times.tolist(), arr.cells.tolist(), arr.classes.tolist()):
+            yield env.timeout(t - env.now)
+            world.add_order(cell, cls, t)
+            if self._wake is not None and not self._wake.triggered:
+                self._wake.succeed()
+
+    def _fleet(self):
+        env, world = self.env, self.world
+        horizon = self.horizon
+        while self._next_tick < horizon:
+            t = self._next_tick
+            if self.skip_idle and not world.has_work(self.idle_return):
+                self._wake = env.event()
+                yield self._wake
+                self._wake = None
+                resume = min(math.ceil(env.now), horizon)
+                world.skip_idle(resume - t)
+                self._next_tick = resume
+                if resume >= horizon:
+                    return
+                yield env.timeout(resume - env.now)
+                continue
+            self._tick(t)
+            self._next_tick = t + 1
+            # t + 1 - now is exact (Sterbenz), so ticks stay on integer times.
+            yield env.timeout(t + 1 - env.now)
+
+    def _tick(self, t: int) -> None:
+        world = self.world
+        view = world.view
+        start = _time.perf_counter()
+        world.assign(self.dispatcher.assign(view))
+        moves = self.navigator.moves(view, world.goals(self.idle_return))
+        self.decision_seconds += _time.perf_counter() - start
+        world.step(moves, t + 1)
+        self.ticks += 1
+
+    # ---------------------------------------------------------------- driving
+    @property
+    def now(self) -> float:
+        """Simulation time in steps."""
+        return self.env.now
+
+    def run_until(self, t: float) -> None:
+        """Advance the day to time ``t`` (at most the horizon)."""
+        start = _time.perf_counter()
+        self.env.run(until=min(t, self.horizon))
+        self._wall += _time.perf_counter() - start
+
+    def run(self) -> DayResult:
+        """Simulate the rest of the day and return its result."""
+        self.run_until(self.horizon)
+        return self.result()
+
+    def result(self) -> DayResult:
+        """The day's :class:`~whsim.metrics.DayResult` (call at the horizon)."""
+        world = self.world
+        if self._next_tick < self.horizon and self.env.now >= self.horizon:
+            # The fleet slept past the last arrival: the rest of the day is idle.
+            world.skip_idle(self.horizon - self._next_tick)
+            self._next_tick = self.horizon
+        return DayResult(
+            day=self.day,
+            horizon=self.horizon,
+            distance=world.distance.copy(),
+            fulfilled=world.fulfilled.copy(),
+            pickups=world.pickups.copy(),
+            idle_steps=world.idle_steps.copy(),
+            blocked_steps=world.blocked_steps.copy(),
+            stalls=world.stalls.copy(),
+            orders=self.order_log(),
+            arrivals_by_cell=world.arrivals_by_cell.copy(),
+            visits=world.visits.copy(),
+            ticks=self.ticks,
+            decision_seconds=self.decision_seconds,
+            wall_seconds=self._wall,
+        )
+
+    def order_log(self) -> pd.DataFrame:
+        """One row per arrival so far (columns :data:`~whsim.metrics.ORDER_LOG_COLUMNS`)."""
+        t = self.world.order_table()
+        coords = self.layout.coords[t["cell"]]
+        names = np.array([c.name for c in self.scenario.demand.classes], dtype=object)
+        df = pd.DataFrame(
+            {
+                "day": self.day,
+                "id": t["id"],
+                "cell": t["cell"],
+                "row": coords[:, 0],
+                "col": coords[:, 1],
+                "class": names[t["class"]],
+                "arrival": t["arrival"],
+                "pickup": t["pickup"],
+                "dropoff": t["dropoff"],
+                "robot": t["robot"] + 1,
+                "lost": t["status"] == OrderStatus.LOST,
+            }
+        )
+        return df[ORDER_LOG_COLUMNS]
+
+
+def resolve_policies(
+    scenario: Scenario, dispatcher: str | None = None, navigator: str | None = None
+) -> tuple[PolicySpec, PolicySpec]:
+    """The dispatcher and navigator specs for a run.
+
+    A spec given here (``NAME`` or ``NAME:k=v;...``) replaces the scenario's
+    policy; when it names the scenario's own policy, the scenario's
+    ``params`` apply and the spec's pairs override them.
+    """
+    out = []
+    for given, section in ((dispatcher, scenario.dispatch), (navigator, scenario.navigation)):
+        if given is None:
+            out.append(parse_policy_spec(section.policy, section.params))
+        else:
+            name = given.partition(":")[0].strip()
+            base = section.params if name == section.policy else None
+            out.append(parse_policy_spec(given, base))
+    return out[0], out[1]
+
+
+def policy_label(dispatcher: PolicySpec, navigator: PolicySpec) -> str:
+    """The run's label: the dispatcher spec, plus ``+navigator`` when not the default."""
+    label = str(dispatcher)
+    if str(navigator) != DEFAULT_NAVIGATOR:
+        label += f"+{navigator}"
+    return label
+
+
+def simulate_day(
+    scenario: Scenario,
+    day: int,
+    dispatcher: str | PolicySpec | None = None,
+    navigator: str | PolicySpec | None = None,
+    *,
+    skip_idle: bool = True,
+) -> DayResult:
+    """Simulate day ``day`` (1-based) of ``scenario`` and return its result."""
+    d_spec, n_spec = resolve_policies(
+        scenario,
+        None if dispatcher is None else str(dispatcher),
+        None if navigator is None else str(navigator),
+    )
+    engine = DayEngine(
+        scenario, day, make_dispatcher(d_spec), make_navigator(n_spec), skip_idle=skip_idle
+    )
+    return engine.run()
+
+
+def simulate(
+    scenario: Scenario | str,
+    policy: str | None = None,
+    days: int | None = None,
+    *,
+    navigator: str | None = None,
+    skip_idle: bool = True,
+    on_day: Callable[[RunResult], None] | None = None,
+) -> RunResult:
+    """Simulate days of a scenario under one policy.
+
+    Args:
+        scenario: A :class:`~whsim.scenario.Scenario`, a path or a shipped name.
+        policy: Dispatcher spec (default: the scenario's ``dispatch``).
+        days: Days to run (default: ``scenario.days``); day k uses seed child k.
+        navigator: Navigator spec (default: the scenario's ``navigation``).
+        skip_idle: Skip idle stretches (identical results, faster).
+        on_day: Called with the partial result after each finished day.
+
+    Returns:
+        A :class:`~whsim.metrics.RunResult`; ``.summary()``, ``.per_robot()``
+        and ``.orders_log()`` give pandas DataFrames. On ``KeyboardInterrupt``
+        the finished days are kept, ``complete`` is False, and the interrupt
+        is re-raised with the partial result attached as ``exc.result``.
+    """
+    if isinstance(scenario, str):
+        from whsim.scenario import load_scenario
+
+        scenario = load_scenario(scenario)
+    d_spec, n_spec = resolve_policies(scenario, policy, navigator)
+    # Build once up front so a bad name or parameter fails before day 1.
+    make_dispatcher(d_spec)
+    make_navigator(n_spec)
+    run = RunResult(
+        scenario=scenario,
+        label=policy_label(d_spec, n_spec),
+        dispatcher=str(d_spec),
+        navigator=str(n_spec),
+        complete=False,
+    )
+    n_days = scenario.days if days is None else int(days)
+    try:
+        for day in range(1, n_days + 1):
+            engine = DayEngine(
+                scenario,
+                day,
+                make_dispatcher(d_spec),
+                make_navigator(n_spec),
+                skip_idle=skip_idle,
+            )
+            run.days.append(engine.run())
+            if on_day is not None:
+                on_day(run)
+    except KeyboardInterrupt as exc:
+        exc.result = run  # type: ignore[attr-defined]
+        raise
+    run.complete = True
+    return run

@@ -1,0 +1,26 @@
+"""Reports of runs and comparisons: CSV tables, plots, Markdown, HTML, terminal.
+
+The table layouts are the seed's ("Distance Travelled", "Orders Fulfilled":
+one row per day, one column per robot, ``Total`` and ``Average``); see
+:mod:`whsim.report.render` for the files of a run folder and
+:mod:`whsim.report.compare` for those of a comparison.
+"""
+
+from __future__ import annotations
+
+from whsim.report.compare import run_folder_name, write_compare
+from whsim.report.render import write_run
+from whsim.report.tables import paired_difference, seed_table, seed_table_csv, summary_frame
+from whsim.report.terminal import print_compare, print_run
+
+__all__ = [
+    "paired_difference",
+    "print_compare",
+    "print_run",
+    "run_folder_name",
+    "seed_table",
+    "seed_table_csv",
+    "summary_frame",
+    "write_compare",
+    "write_run",
+]

@@ -1,0 +1,399 @@
+"""Write a comparison of several policies on one scenario.
+
+A compare folder holds one run folder per policy (see
+:func:`whsim.report.render.write_run`), named by :func:`run_folder_name`,
+and beside them:
+
+``compare.md``, ``compare.html``
+    The seed's tables per policy, totals per policy, the paired difference of
+    each policy against the baseline with a 95 % t-interval over days, and a
+    bar chart.
+``compare_totals.csv``
+    One row per policy: means over days of the main summary columns.
+``compare_paired.csv``
+    One row per (policy, measure): the paired difference against the baseline.
+``compare_orders.png``
+    Mean orders fulfilled per policy with 95 % interval error bars.
+
+Day k of every policy uses seed child k, so the same day number sees the same
+arrivals (common random numbers) and the differences are paired by day.
+"""
+
+from __future__ import annotations
+
+import html
+import os
+import shlex
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pandas as pd
+
+from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from whsim.errors import WhsimError
+from whsim.report.plots import compare_bars_png
+from whsim.report.render import (
+    _prepare_dir,
+    banner_text,
+    html_figure,
+    html_page,
+    html_table,
+    markdown_table,
+    md_escape,
+    write_run,
+)
+from whsim.report.tables import (
+    SEED_FLOAT_FORMAT,
+    SEED_TABLE_TITLES,
+    paired_difference,
+    seed_table,
+    summary_frame,
+)
+
+if TYPE_CHECKING:
+    from whsim.metrics import RunResult
+
+__all__ = [
+    "FOLDER_CHARS",
+    "PAIRED_MEASURES",
+    "day_totals_frame",
+    "paired_frame",
+    "run_folder_name",
+    "totals_frame",
+    "write_compare",
+]
+
+FOLDER_CHARS = {":": "_", ";": ",", "=": "-", "/": "_", "\\": "_"}
+"""How :func:`run_folder_name` maps the separators of policy specs.
+
+``asnas:swap=true;alpha=0.5`` becomes the folder ``asnas_swap-true,alpha-0.5``.
+Any other character that is not a letter, digit, ``.``, ``_``, ``-``, ``+``,
+``,`` or ``@`` becomes ``_``; leading dots become ``_`` (no hidden folders,
+no ``..``), and an empty label becomes ``run``.
+"""
+
+PAIRED_MEASURES = {"orders_fulfilled": "Orders fulfilled", "distance_total": "Distance"}
+"""Summary columns compared against the baseline, with their report names."""
+
+_TOTAL_COLUMNS = {
+    "orders_arrived": "Orders arrived",
+    "orders_fulfilled": "Orders fulfilled",
+    "distance_total": "Distance",
+    "orders_lost": "Orders lost",
+    "wait_mean": "Wait (steps)",
+    "utilisation": "Utilisation",
+}
+
+_SAFE_EXTRA = set("._-+,@")
+
+
+def run_folder_name(label: str) -> str:
+    """A file-system-safe folder name for a policy label (see :data:`FOLDER_CHARS`)."""
+    out = []
+    for ch in str(label):
+        if ch in FOLDER_CHARS:
+            out.append(FOLDER_CHARS[ch])
+        elif ch.isalnum() or ch in _SAFE_EXTRA:
+            out.append(ch)
+        else:
+            out.append("_")
+    name = "".join(out)
+    stripped = name.lstrip(".")
+    name = "_" * (len(name) - len(stripped)) + stripped
+    return name or "run"
+
+
+def _unique_folders(runs: Sequence[RunResult]) -> list[str]:
+    """Folder names of the runs; a name already taken gets ``-2``, ``-3``, ..."""
+    seen: set[str] = set()
+    names = []
+    for run in runs:
+        base = name = run_folder_name(run.label)
+        k = 2
+        while name in seen:
+            name = f"{base}-{k}"
+            k += 1
+        seen.add(name)
+        names.append(name)
+    return names
+
+
+def totals_frame(runs: Sequence[RunResult], folders: Sequence[str] | None = None) -> pd.DataFrame:
+    """One row per policy: days finished and the mean per day of the main figures.
+
+    Columns: ``Policy``, (``Folder``), ``Days``, then the means of orders
+    arrived, fulfilled, distance, lost, wait and utilisation.
+    """
+    rows = []
+    for i, run in enumerate(runs):
+        s = summary_frame(run)
+        row: dict[str, Any] = {"Policy": run.label}
+        if folders is not None:
+            row["Folder"] = folders[i]
+        row["Days"] = len(s)
+        for col, title in _TOTAL_COLUMNS.items():
+            row[title] = float(s[col].astype(float).mean()) if len(s) else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def paired_frame(runs: Sequence[RunResult], baseline: int = 0) -> pd.DataFrame:
+    """Paired differences ``policy - baseline`` for each of :data:`PAIRED_MEASURES`.
+
+    Columns: ``Policy``, ``Measure``, ``Baseline mean``, ``Policy mean``,
+    ``Mean difference``, ``Std``, ``Days``, ``95% low``, ``95% high``.
+    """
+    base = runs[baseline]
+    rows = []
+    for i, run in enumerate(runs):
+        if i == baseline:
+            continue
+        for col, title in PAIRED_MEASURES.items():
+            d = paired_difference(base, run, col)
+            rows.append(
+                {
+                    "Policy": run.label,
+                    "Measure": title,
+                    "Baseline mean": d["mean_a"],
+                    "Policy mean": d["mean_b"],
+                    "Mean difference": d["mean"],
+                    "Std": d["std"],
+                    "Days": d["n"],
+                    "95% low": d["ci_low"],
+                    "95% high": d["ci_high"],
+                }
+            )
+    columns = [
+        "Policy",
+        "Measure",
+        "Baseline mean",
+        "Policy mean",
+        "Mean difference",
+        "Std",
+        "Days",
+        "95% low",
+        "95% high",
+    ]
+    return pd.DataFrame(rows, columns=columns)
+
+
+def day_totals_frame(runs: Sequence[RunResult], what: str) -> pd.DataFrame:
+    """The seed tables' ``Total`` column of each policy side by side.
+
+    Rows ``Day k`` (every day any run finished, in day order) then
+    ``Average``; one column per policy label (NaN where a run lacks a day).
+    """
+    series = {}
+    for run in runs:
+        s = summary_frame(run)
+        col = "orders_fulfilled" if what == "fulfilled" else "distance_total"
+        series[run.label] = pd.Series(s[col].to_numpy(dtype=float), index=s["day"].astype(int))
+    df = pd.DataFrame(series).sort_index()
+    df.index = [f"Day {d}" for d in df.index]
+    if len(df):
+        df.loc["Average"] = df.mean(axis=0)
+    return df.rename_axis("Day").reset_index()
+
+
+def write_compare(
+    runs: Sequence[RunResult],
+    out_dir: str | os.PathLike[str],
+    *,
+    command: Sequence[str] | None = None,
+    seeds: Mapping[str, Any] | None = None,
+    force: bool = False,
+    baseline: int = 0,
+    plots: bool = True,
+    days_planned: int | None = None,
+) -> Path:
+    """Write the comparison folder of several runs on one scenario.
+
+    Args:
+        runs: The policies' runs, in report order.
+        out_dir: The folder to create.
+        command: The command line (recorded in each ``run.json`` and the report).
+        seeds: Seed information recorded in each ``run.json``.
+        force: Overwrite a folder that already has files.
+        baseline: Index in ``runs`` of the policy the others are compared with.
+        plots: Draw the figures (each run's and the bar chart).
+        days_planned: Days each run was asked for, when not the scenario's.
+
+    Returns:
+        The folder written.
+
+    Raises:
+        WhsimError: No runs, a baseline index out of range, or an existing
+            non-empty folder without ``force``.
+    """
+    runs = list(runs)
+    if not runs:
+        raise WhsimError("compare: no runs to compare; give at least one policy")
+    if not 0 <= baseline < len(runs):
+        raise WhsimError(
+            f"compare: baseline must be a policy index 0..{len(runs) - 1}, got {baseline}"
+        )
+    out_dir = Path(out_dir)
+    _prepare_dir(out_dir, force)
+    folders = _unique_folders(runs)
+    for run, folder in zip(runs, folders, strict=True):
+        write_run(
+            run,
+            out_dir / folder,
+            command=command,
+            seeds=seeds,
+            force=force,
+            plots=plots,
+            days_planned=days_planned,
+        )
+
+    totals = totals_frame(runs, folders)
+    paired = paired_frame(runs, baseline)
+    atomic_write_csv(out_dir / "compare_totals.csv", totals, index=False)
+    atomic_write_csv(out_dir / "compare_paired.csv", paired, index=False)
+    chart = compare_bars_png(runs) if plots else None
+    if chart is not None:
+        atomic_write_bytes(out_dir / "compare_orders.png", chart)
+    elif (out_dir / "compare_orders.png").is_file():
+        (out_dir / "compare_orders.png").unlink()
+
+    ctx = _Context(runs, folders, baseline, totals, paired, chart, command, days_planned)
+    atomic_write_text(out_dir / "compare.md", _compare_md(ctx))
+    atomic_write_text(out_dir / "compare.html", _compare_html(ctx))
+    return out_dir
+
+
+class _Context:
+    """What both compare reports show."""
+
+    def __init__(
+        self,
+        runs: list[RunResult],
+        folders: list[str],
+        baseline: int,
+        totals: pd.DataFrame,
+        paired: pd.DataFrame,
+        chart: bytes | None,
+        command: Sequence[str] | None,
+        days_planned: int | None,
+    ) -> None:
+        self.runs = runs
+        self.folders = folders
+        self.baseline = baseline
+        self.totals = totals
+        self.paired = paired
+        self.chart = chart
+        self.command = command
+        first = runs[0].scenario
+        self.title = f"Compare on {first.name}"
+        self.same_scenario = all(
+            r.scenario.model_dump(mode="json") == first.model_dump(mode="json") for r in runs[1:]
+        )
+        self.banners = [(r.label, b) for r in runs if (b := banner_text(r, days_planned))]
+        self.base_label = runs[baseline].label
+
+    def crn_note(self) -> str:
+        if self.same_scenario:
+            return (
+                "Day k of every policy uses seed child k, so paired days share arrivals "
+                "(common random numbers): the differences below are taken day by day and "
+                "their interval excludes the day-to-day variation of demand."
+            )
+        return (
+            "Warning: the runs do not share one scenario, so their days do not see the same "
+            "arrivals; the paired differences below are not paired comparisons."
+        )
+
+    def paired_note(self) -> str:
+        return (
+            f"Difference = policy - baseline ({self.base_label}), per day, matched by day "
+            "number; mean over days with a 95% Student-t interval (empty with one day)."
+        )
+
+
+_TOTAL_FORMATS = {"Utilisation": "%.3f", "Wait (steps)": "%.2f"}
+
+
+def _compare_md(ctx: _Context) -> str:
+    out = [f"# {md_escape(ctx.title)}", ""]
+    for label, banner in ctx.banners:
+        out += [f"> **{md_escape(label)}: {banner}**", ""]
+    out += [md_escape(ctx.crn_note()), ""]
+    if ctx.command:
+        out += [f"Command: `{shlex.join(ctx.command)}`", ""]
+    out += [
+        "## Totals per policy (mean per day)",
+        "",
+        markdown_table(ctx.totals, float_format="%.1f", formats=_TOTAL_FORMATS),
+        "",
+        "Each policy's full report is in its folder (`<folder>/report.md`).",
+        "",
+    ]
+    out += [
+        f"## Paired difference versus {md_escape(ctx.base_label)}",
+        "",
+        md_escape(ctx.paired_note()),
+        "",
+    ]
+    if len(ctx.paired):
+        out += [markdown_table(ctx.paired, float_format="%.1f"), ""]
+    else:
+        out += ["(Only one policy: nothing to compare.)", ""]
+    if ctx.chart is not None:
+        out += ["![Orders fulfilled by policy](compare_orders.png)", ""]
+    for what in ("fulfilled", "distance"):
+        out += [
+            f"## {SEED_TABLE_TITLES[what]}, all policies (Total per day)",
+            "",
+            markdown_table(day_totals_frame(ctx.runs, what), float_format=SEED_FLOAT_FORMAT),
+            "",
+        ]
+    out += ["## Per policy", ""]
+    for run in ctx.runs:
+        for what in ("fulfilled", "distance"):
+            out += [
+                f"### {SEED_TABLE_TITLES[what]}, {md_escape(run.label)}",
+                "",
+                markdown_table(seed_table(run, what), float_format=SEED_FLOAT_FORMAT),
+                "",
+            ]
+    return "\n".join(out)
+
+
+def _compare_html(ctx: _Context) -> str:
+    body = [
+        f'<div class="banner">{html.escape(label)}: {html.escape(b)}</div>'
+        for label, b in ctx.banners
+    ]
+    body.append(f"<h1>{html.escape(ctx.title)}</h1>")
+    body.append(f'<p class="note">{html.escape(ctx.crn_note())}</p>')
+    if ctx.command:
+        body.append(f"<p>Command: <code>{html.escape(shlex.join(ctx.command))}</code></p>")
+    body += [
+        "<h2>Totals per policy (mean per day)</h2>",
+        html_table(ctx.totals, float_format="%.1f", formats=_TOTAL_FORMATS),
+        "<p>Each policy's full report is <code>report.html</code> in its folder.</p>",
+    ]
+    body += [
+        f"<h2>Paired difference versus {html.escape(ctx.base_label)}</h2>",
+        f'<p class="note">{html.escape(ctx.paired_note())}</p>',
+    ]
+    if len(ctx.paired):
+        body.append(html_table(ctx.paired, float_format="%.1f"))
+    else:
+        body.append("<p>(Only one policy: nothing to compare.)</p>")
+    if ctx.chart is not None:
+        body.append(html_figure(ctx.chart, "Orders fulfilled by policy"))
+    for what in ("fulfilled", "distance"):
+        body += [
+            f"<h2>{SEED_TABLE_TITLES[what]}, all policies (Total per day)</h2>",
+            html_table(day_totals_frame(ctx.runs, what), float_format=SEED_FLOAT_FORMAT),
+        ]
+    body.append("<h2>Per policy</h2>")
+    for run in ctx.runs:
+        for what in ("fulfilled", "distance"):
+            body += [
+                f"<h3>{SEED_TABLE_TITLES[what]}, {html.escape(run.label)}</h3>",
+                html_table(seed_table(run, what), float_format=SEED_FLOAT_FORMAT),
+            ]
+    return html_page(ctx.title, body)

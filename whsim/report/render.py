@@ -1,0 +1,639 @@
+"""Write one run's report folder: CSV tables, ``run.json``, plots, Markdown and HTML.
+
+A run folder holds (every file written atomically, see :mod:`whsim.atomic`):
+
+``distance.csv``, ``orders.csv``
+    The seed's tables (:func:`whsim.report.tables.seed_table`), one decimal.
+``summary.csv``
+    One row per day (:func:`whsim.report.tables.summary_frame`).
+``orders_log.csv``
+    One row per order (:data:`whsim.metrics.ORDER_LOG_COLUMNS`).
+``run.json``
+    Provenance: whsim and library versions, git commit, scenario, seeds,
+    policy specs, command line, ``status`` (``complete``/``incomplete``),
+    days finished, timestamps.
+``cumulative_orders.png``, ``per_robot.png``, ``day_<k>_summary.png``
+    The plots (day 1 and the last day), unless ``plots=False``.
+``report.md``, ``report.html``
+    The readable report; the HTML file is self-contained (plots embedded as
+    data URIs, every user-provided string escaped).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import re
+import shlex
+import subprocess
+from collections.abc import Iterable, Mapping, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from whsim.errors import WhsimError
+from whsim.report import plots as _plots
+from whsim.report.tables import SEED_FLOAT_FORMAT, SEED_TABLE_TITLES, seed_table, summary_frame
+
+if TYPE_CHECKING:
+    from whsim.layout import Layout
+    from whsim.metrics import RunResult
+
+__all__ = [
+    "HOW_TO_READ",
+    "LIBRARIES",
+    "banner_text",
+    "git_sha",
+    "html_figure",
+    "html_page",
+    "html_paragraphs",
+    "html_table",
+    "library_versions",
+    "markdown_table",
+    "md_escape",
+    "planned_days",
+    "run_metadata",
+    "run_title",
+    "scenario_facts",
+    "write_run",
+]
+
+LIBRARIES = ("numpy", "pandas", "simpy", "scipy", "matplotlib", "ortools", "torch")
+"""Distributions whose versions ``run.json`` records when they are installed."""
+
+SUMMARY_FORMATS = {"utilisation": "%.3f", "decision_ms_per_tick": "%.3f"}
+"""Float formats of summary columns in the reports (others use ``%.2f``)."""
+
+_PLOT_FILE = re.compile(r"^(cumulative_orders|per_robot|day_\d+_summary)\.png$")
+
+
+# ---------------------------------------------------------------- write_run
+def write_run(
+    run: RunResult,
+    out_dir: str | os.PathLike[str],
+    *,
+    command: Sequence[str] | None = None,
+    seeds: Mapping[str, Any] | None = None,
+    force: bool = False,
+    plots: bool = True,
+    days_planned: int | None = None,
+) -> Path:
+    """Write the report folder of one run.
+
+    Cheap enough to call after every finished day (pass ``plots=False`` to
+    skip the figures, and ``force=True`` from the second call on, since the
+    folder then holds the previous call's files). Plot files of an earlier
+    write that this one does not produce are removed, so the folder never
+    shows a stale figure.
+
+    Args:
+        run: The run to report; ``run.complete`` False marks it interrupted.
+        out_dir: The folder to create (parents included).
+        command: The command line that produced the run (recorded in
+            ``run.json`` and the reports).
+        seeds: Seed information to record (e.g. the scenario seed and the
+            day seeds).
+        force: Overwrite a folder that already has files.
+        plots: Draw the PNG figures.
+        days_planned: Days the run was asked for, when not the scenario's
+            ``days`` (e.g. ``whsim run --days 2``); the banner's ``M``.
+
+    Returns:
+        The folder written.
+
+    Raises:
+        WhsimError: ``out_dir`` exists, is not empty, and ``force`` is False;
+            or it exists and is not a folder.
+    """
+    out_dir = Path(out_dir)
+    _prepare_dir(out_dir, force)
+    layout = run.scenario.build_layout()
+
+    distance = seed_table(run, "distance")
+    fulfilled = seed_table(run, "fulfilled")
+    summary = summary_frame(run)
+    seed_csv = {"index": False, "float_format": SEED_FLOAT_FORMAT}
+    atomic_write_csv(out_dir / "distance.csv", distance, **seed_csv)
+    atomic_write_csv(out_dir / "orders.csv", fulfilled, **seed_csv)
+    atomic_write_csv(out_dir / "summary.csv", summary, index=False)
+    atomic_write_csv(out_dir / "orders_log.csv", run.orders_log(), index=False)
+
+    figures = _draw_figures(run, layout) if plots else []
+    keep = {name for name, _, _ in figures}
+    for path in out_dir.iterdir():
+        if _PLOT_FILE.match(path.name) and path.name not in keep and path.is_file():
+            path.unlink()
+    for name, _, png in figures:
+        atomic_write_bytes(out_dir / name, png)
+
+    facts = scenario_facts(run, layout)
+    banner = banner_text(run, days_planned)
+    parts = (run, banner, facts, distance, fulfilled, summary, figures, command)
+    atomic_write_text(out_dir / "report.md", _report_md(*parts))
+    atomic_write_text(out_dir / "report.html", _report_html(*parts))
+    meta = run_metadata(
+        run, command=command, seeds=seeds, previous=out_dir / "run.json", days_planned=days_planned
+    )
+    meta["files"] = sorted({p.name for p in out_dir.iterdir() if p.is_file()} | {"run.json"})
+    atomic_write_text(out_dir / "run.json", _dumps(meta) + "\n")
+    return out_dir
+
+
+def _prepare_dir(out_dir: Path, force: bool) -> None:
+    if out_dir.exists():
+        if not out_dir.is_dir():
+            raise WhsimError(f"{out_dir} exists and is not a folder; choose another output path")
+        if not force and any(out_dir.iterdir()):
+            raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+
+def _draw_figures(run: RunResult, layout: Layout) -> list[tuple[str, str, bytes]]:
+    """``(file name, caption, png)`` of each figure; none for a run with no day."""
+    if not run.days:
+        return []
+    figs = [
+        (
+            "cumulative_orders.png",
+            "Orders fulfilled over the day",
+            _plots.cumulative_orders_png(run),
+        ),
+    ]
+    for i in sorted({0, len(run.days) - 1}):
+        day = run.days[i]
+        figs.append(
+            (
+                f"day_{day.day}_summary.png",
+                f"Summary of Day {day.day}",
+                _plots.day_summary_png(run, day, layout),
+            )
+        )
+    figs.append(("per_robot.png", "Per robot, mean over days", _plots.per_robot_bars_png(run)))
+    return figs
+
+
+# ----------------------------------------------------------------- metadata
+def run_metadata(
+    run: RunResult,
+    *,
+    command: Sequence[str] | None = None,
+    seeds: Mapping[str, Any] | None = None,
+    previous: Path | None = None,
+    days_planned: int | None = None,
+) -> dict[str, Any]:
+    """The content of ``run.json`` (without its ``files`` list).
+
+    Args:
+        run: The run.
+        command: Its command line.
+        seeds: Seed information.
+        previous: An earlier ``run.json`` of the same folder; its
+            ``created_at`` is kept when it describes the same label and
+            scenario (a run rewritten after every day keeps its start time).
+        days_planned: Days the run was asked for (default: the scenario's).
+    """
+    scenario = run.scenario.model_dump(mode="json")
+    now = datetime.now(UTC).isoformat(timespec="seconds")
+    created = now
+    if previous is not None and previous.is_file():
+        try:
+            old = json.loads(previous.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            old = {}
+        if old.get("label") == run.label and old.get("scenario") == scenario:
+            created = old.get("created_at", now)
+    return {
+        "whsim_version": _dist_version("whsim") or "0+unknown",
+        "git_sha": git_sha(),
+        "label": run.label,
+        "dispatcher": run.dispatcher,
+        "navigator": run.navigator,
+        "status": "complete" if run.complete else "incomplete",
+        "days_finished": len(run.days),
+        "days_planned": planned_days(run) if days_planned is None else days_planned,
+        "day_numbers": [d.day for d in run.days],
+        "wall_seconds": float(sum(d.wall_seconds for d in run.days)),
+        "created_at": created,
+        "written_at": now,
+        "command": list(command) if command is not None else None,
+        "seeds": dict(seeds) if seeds is not None else None,
+        "versions": library_versions(),
+        "scenario": scenario,
+    }
+
+
+def git_sha(cwd: str | os.PathLike[str] | None = None) -> str | None:
+    """``git rev-parse HEAD`` of the repository holding ``cwd``, or None."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    sha = out.stdout.strip()
+    return sha if out.returncode == 0 and sha else None
+
+
+def library_versions() -> dict[str, str]:
+    """Python's version and those of :data:`LIBRARIES` that are installed.
+
+    Read from package metadata, so recording torch's version does not import it.
+    """
+    versions = {"python": platform.python_version()}
+    for name in LIBRARIES:
+        v = _dist_version(name)
+        if v is not None:
+            versions[name] = v
+    return versions
+
+
+def _dist_version(name: str) -> str | None:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (Path, os.PathLike)):
+        return os.fspath(obj)
+    if isinstance(obj, (set, frozenset, tuple)):
+        return list(obj)
+    if hasattr(obj, "entropy"):  # numpy SeedSequence
+        return {"entropy": obj.entropy, "spawn_key": list(getattr(obj, "spawn_key", ()))}
+    return repr(obj)
+
+
+def _dumps(obj: Any) -> str:
+    return json.dumps(obj, indent=2, default=_json_default)
+
+
+# ---------------------------------------------------------- scenario facts
+def _find_key(tree: Any, key: str) -> tuple[bool, Any]:
+    """The value of the shallowest ``key`` in nested dicts (breadth first)."""
+    level = [tree]
+    while level:
+        nxt = []
+        for node in level:
+            if isinstance(node, Mapping):
+                if key in node:
+                    return True, node[key]
+                nxt.extend(v for v in node.values() if isinstance(v, Mapping))
+        level = nxt
+    return False, None
+
+
+def planned_days(run: RunResult) -> int | None:
+    """The number of days the scenario asks for, or None if it does not say."""
+    value = getattr(run.scenario, "days", None)
+    if value is None:
+        _, value = _find_key(run.scenario.model_dump(mode="json"), "days")
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        return int(value)
+    return None
+
+
+def banner_text(run: RunResult, days_planned: int | None = None) -> str | None:
+    """``Interrupted: N of M days finished`` for an incomplete run, else None.
+
+    ``M`` is ``days_planned`` if given, else :func:`planned_days`.
+    """
+    if run.complete:
+        return None
+    planned = planned_days(run) if days_planned is None else days_planned
+    done = len(run.days)
+    if planned is None:
+        return f"Interrupted: {done} days finished"
+    return f"Interrupted: {done} of {planned} days finished"
+
+
+_FACT_KEYS = (
+    ("days", "Days"),
+    ("seed", "Seed"),
+    ("demand.orders_per_hour", "Orders per hour"),
+    ("demand.classes", "Demand classes"),
+    ("fleet.entrance_capacity", "Entrance capacity"),
+    ("fleet.idle", "Idle robots"),
+    ("fleet.patience", "Patience (steps)"),
+    ("humans.count", "Humans"),
+)
+"""Scenario keys shown in the report: a dotted path, else the last key anywhere."""
+
+
+def _lookup(dump: Mapping[str, Any], dotted: str) -> tuple[bool, Any]:
+    node: Any = dump
+    for part in dotted.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            # Schema moved the key: fall back to the shallowest key of that name.
+            return _find_key(dump, dotted.rsplit(".", 1)[-1])
+        node = node[part]
+    return True, node
+
+
+def _compact(value: Any, limit: int = 300) -> str:
+    if value is None:
+        return "not set"
+    text = value if isinstance(value, str) else json.dumps(value, default=_json_default)
+    return text if len(text) <= limit else text[: limit - 1] + "\u2026"
+
+
+def _classes_text(value: Any) -> str:
+    """``A: 3 cells, 70% of orders; ...`` for a list of demand classes."""
+    if not isinstance(value, list) or not all(isinstance(c, Mapping) for c in value):
+        return _compact(value)
+    parts = []
+    for c in value:
+        cells = c.get("cells")
+        if isinstance(cells, list):
+            where = f"{len(cells)} listed cells"
+        elif isinstance(cells, float):
+            where = f"{cells:.0%} of the cells"
+        else:
+            where = f"{cells} cells"
+        orders = c.get("orders")
+        share = f", {orders:.0%} of orders" if isinstance(orders, (int, float)) else ""
+        parts.append(f"{c.get('name', '?')}: {where}{share}")
+    return _compact("; ".join(parts))
+
+
+def scenario_facts(run: RunResult, layout: Layout) -> list[tuple[str, str]]:
+    """``(parameter, value)`` rows of the report's scenario table.
+
+    Fixed facts come from the run and layout; the others are looked up by
+    key in the scenario's JSON dump (shallowest match), so the table follows
+    the scenario schema without depending on its nesting. Keys the scenario
+    does not have are left out.
+    """
+    sc = run.scenario
+    rows, cols = layout.shape
+    step = float(sc.step_seconds)
+    ent = [tuple(int(x) for x in layout.coords[c]) for c in layout.entrances]
+    ent_text = ", ".join(f"({r}, {c})" for r, c in ent[:8]) + (" \u2026" if len(ent) > 8 else "")
+    facts = [
+        ("Scenario", str(sc.name)),
+        ("Dispatcher", run.dispatcher),
+        ("Navigator", run.navigator),
+        ("Robots", str(run.robots)),
+        ("Layout", f"{layout.name}: {rows} x {cols} grid, {layout.n_cells} free cells"),
+        ("Entrances", f"{len(ent)} at (row, col) {ent_text}"),
+        ("Horizon", f"{sc.horizon} steps ({sc.horizon * step / 3600:g} h at {step:g} s per step)"),
+    ]
+    dump = sc.model_dump(mode="json")
+    for key, title in _FACT_KEYS:
+        found, value = _lookup(dump, key)
+        if found:
+            text = _classes_text(value) if key.endswith("classes") else _compact(value)
+            facts.append((title, text))
+    return facts
+
+
+# ------------------------------------------------------------ table output
+def _cell_text(value: Any, fmt: str) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, (bool, np.bool_)):
+        return str(bool(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else fmt % value
+    return str(value)
+
+
+def _table_cells(
+    df: pd.DataFrame, float_format: str, formats: Mapping[str, str] | None
+) -> tuple[list[str], list[list[tuple[str, bool]]]]:
+    formats = formats or {}
+    header = [str(c) for c in df.columns]
+    body = []
+    for row in df.itertuples(index=False, name=None):
+        cells = []
+        for col, v in zip(df.columns, row, strict=True):
+            numeric = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
+                v, (bool, np.bool_)
+            )
+            cells.append((_cell_text(v, formats.get(str(col), float_format)), numeric))
+        body.append(cells)
+    return header, body
+
+
+def md_escape(text: str, *, cell: bool = False) -> str:
+    """Make a user string inert in Markdown: no raw HTML, no table breaks.
+
+    Backslash-escapes ``\\`` and ``<`` (so no tag can start), and in a table
+    cell also ``|`` and newlines.
+    """
+    text = str(text).replace("\\", "\\\\").replace("<", "\\<")
+    if cell:
+        text = text.replace("|", "\\|").replace("\r", " ").replace("\n", " ")
+    return text
+
+
+def markdown_table(
+    df: pd.DataFrame, *, float_format: str = "%.2f", formats: Mapping[str, str] | None = None
+) -> str:
+    """A GitHub-flavoured Markdown table of ``df`` (index not shown).
+
+    Args:
+        df: The frame.
+        float_format: printf format of float cells (NaN prints empty).
+        formats: Per-column float formats overriding ``float_format``.
+    """
+    header, body = _table_cells(df, float_format, formats)
+    numeric_col = [bool(body) and all(r[i][1] for r in body) for i in range(len(header))]
+    lines = [
+        "| " + " | ".join(md_escape(h, cell=True) for h in header) + " |",
+        "|" + "|".join("---:" if n else "---" for n in numeric_col) + "|",
+    ]
+    lines += ["| " + " | ".join(md_escape(t, cell=True) for t, _ in r) + " |" for r in body]
+    return "\n".join(lines)
+
+
+def html_table(
+    df: pd.DataFrame,
+    *,
+    float_format: str = "%.2f",
+    formats: Mapping[str, str] | None = None,
+    caption: str | None = None,
+) -> str:
+    """An HTML table of ``df`` with every header and cell escaped.
+
+    Args:
+        df: The frame (index not shown).
+        float_format: printf format of float cells (NaN prints empty).
+        formats: Per-column float formats overriding ``float_format``.
+        caption: Optional caption (escaped).
+    """
+    header, body = _table_cells(df, float_format, formats)
+    out = ["<table>"]
+    if caption:
+        out.append(f"<caption>{html.escape(caption)}</caption>")
+    out.append(
+        "<thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr></thead>"
+    )
+    out.append("<tbody>")
+    for r in body:
+        out.append(
+            "<tr>"
+            + "".join(
+                f'<td class="num">{html.escape(t)}</td>' if num else f"<td>{html.escape(t)}</td>"
+                for t, num in r
+            )
+            + "</tr>"
+        )
+    out.append("</tbody></table>")
+    return "\n".join(out)
+
+
+def _facts_frame(facts: Iterable[tuple[str, str]]) -> pd.DataFrame:
+    return pd.DataFrame(list(facts), columns=["Parameter", "Value"], dtype=object)
+
+
+HTML_STYLE = """
+body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2rem auto;
+       max-width: 1100px; padding: 0 1rem; color: #222; line-height: 1.45; }
+h1 { font-size: 1.6rem; } h2 { margin-top: 2rem; border-bottom: 1px solid #ddd; }
+table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.92rem; }
+th, td { border: 1px solid #ccc; padding: 0.25rem 0.6rem; text-align: left; }
+th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
+caption { text-align: left; font-weight: 600; padding-bottom: 0.3rem; }
+.banner { background: #fff3cd; border: 1px solid #e0b400; padding: 0.7rem 1rem;
+          font-weight: 600; margin-bottom: 1rem; }
+figure { margin: 1rem 0; } figure img { max-width: 100%; height: auto; }
+figcaption { color: #555; font-size: 0.9rem; } code { background: #f5f5f5; padding: 0 0.2rem; }
+.note { color: #444; }
+"""
+
+
+def html_page(title: str, body: Iterable[str]) -> str:
+    """A complete HTML document; ``title`` is escaped, ``body`` parts are raw HTML."""
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>{html.escape(title)}</title>\n<style>{HTML_STYLE}</style>\n</head>\n<body>\n"
+        + "\n".join(body)
+        + "\n</body>\n</html>\n"
+    )
+
+
+def html_figure(png: bytes, caption: str) -> str:
+    """An ``<img>`` with the PNG embedded as a base64 data URI."""
+    data = base64.b64encode(png).decode("ascii")
+    cap = html.escape(caption)
+    return (
+        f'<figure><img src="data:image/png;base64,{data}" alt="{cap}">'
+        f"<figcaption>{cap}</figcaption></figure>"
+    )
+
+
+def html_paragraphs(text: str | None, css: str | None = None) -> str:
+    """User text as escaped ``<p>`` paragraphs (split on blank lines)."""
+    if not text:
+        return ""
+    cls = f' class="{css}"' if css else ""
+    parts = [p.strip() for p in re.split(r"\n\s*\n", str(text)) if p.strip()]
+    return "\n".join(f"<p{cls}>" + html.escape(p).replace("\n", "<br>\n") + "</p>" for p in parts)
+
+
+def run_title(run: RunResult) -> str:
+    """The report's title: scenario name and policy label."""
+    return f"{run.scenario.name}: {run.label}"
+
+
+HOW_TO_READ = (
+    "Distance counts the moves each robot made (both legs of every trip); orders "
+    "fulfilled counts drop-offs at an entrance. Each row is one simulated day, and day k "
+    "uses seed child k, so day k of another policy on this scenario saw the same arrivals. "
+    "Total sums the robots; Average is the mean over the finished days. Waits and lead "
+    "times in the summary are in steps of {step:g} s; utilisation is the share of robot "
+    "steps with an order assigned or carried. In the day summaries brighter cells saw more "
+    "arrivals or visits, grey cells are blocked and red squares are entrances."
+)
+
+
+def _report_md(
+    run: RunResult,
+    banner: str | None,
+    facts: list[tuple[str, str]],
+    distance: pd.DataFrame,
+    fulfilled: pd.DataFrame,
+    summary: pd.DataFrame,
+    figures: list[tuple[str, str, bytes]],
+    command: Sequence[str] | None,
+) -> str:
+    out = [f"# {md_escape(run_title(run))}", ""]
+    if banner:
+        out += [f"> **{banner}**", ""]
+    desc = getattr(run.scenario, "description", None)
+    if desc:
+        out += [md_escape(str(desc).strip()), ""]
+    out += ["## Scenario", "", markdown_table(_facts_frame(facts)), ""]
+    if command:
+        out += [f"Command: `{shlex.join(command)}`", ""]
+    for what, table in (("distance", distance), ("fulfilled", fulfilled)):
+        out += [
+            f"## {SEED_TABLE_TITLES[what]}, {md_escape(run.label)}",
+            "",
+            markdown_table(table, float_format=SEED_FLOAT_FORMAT),
+            "",
+        ]
+    out += ["## Summary per day", "", markdown_table(summary, formats=SUMMARY_FORMATS), ""]
+    if figures:
+        out += ["## Plots", ""]
+        for name, caption, _ in figures:
+            out += [f"![{caption}]({name})", ""]
+    out += ["## How to read", "", HOW_TO_READ.format(step=float(run.scenario.step_seconds)), ""]
+    return "\n".join(out)
+
+
+def _report_html(
+    run: RunResult,
+    banner: str | None,
+    facts: list[tuple[str, str]],
+    distance: pd.DataFrame,
+    fulfilled: pd.DataFrame,
+    summary: pd.DataFrame,
+    figures: list[tuple[str, str, bytes]],
+    command: Sequence[str] | None,
+) -> str:
+    body = []
+    if banner:
+        body.append(f'<div class="banner">{html.escape(banner)}</div>')
+    body.append(f"<h1>{html.escape(run_title(run))}</h1>")
+    body.append(html_paragraphs(getattr(run.scenario, "description", None), "description"))
+    body += ["<h2>Scenario</h2>", html_table(_facts_frame(facts))]
+    if command:
+        body.append(f"<p>Command: <code>{html.escape(shlex.join(command))}</code></p>")
+    for what, table in (("distance", distance), ("fulfilled", fulfilled)):
+        body += [
+            f"<h2>{html.escape(SEED_TABLE_TITLES[what])}, {html.escape(run.label)}</h2>",
+            html_table(table, float_format=SEED_FLOAT_FORMAT),
+        ]
+    body += ["<h2>Summary per day</h2>", html_table(summary, formats=SUMMARY_FORMATS)]
+    if figures:
+        body.append("<h2>Plots</h2>")
+        body += [html_figure(png, caption) for _, caption, png in figures]
+    body += [
+        "<h2>How to read</h2>",
+        html_paragraphs(HOW_TO_READ.format(step=float(run.scenario.step_seconds)), "note"),
+    ]
+    return html_page(run_title(run), body)

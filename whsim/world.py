@@ -1,0 +1,527 @@
+"""The one mutable warehouse state and its movement rules.
+
+The SimPy engine and every warehouse Gymnasium environment drive this module;
+nothing else in whsim moves a robot, picks an order up or drops it off.
+
+Rules (seed 000, section Problem Definition, plus the operating options):
+
+* Each robot serves one order at a time; each order has at most one robot;
+  a robot carries at most one order (capacity one). A loaded robot never
+  picks up another order, but with task chaining it may already hold the
+  assignment of its next one.
+* Two robots never occupy the same non-entrance cell at the same time, and
+  two robots never swap cells head-on. An entrance holds up to
+  ``entrance_capacity`` robots (no limit by default).
+* Two orders never occupy one cell: an order arriving at a cell that already
+  holds a waiting order is lost and counted. An order may arrive under a
+  standing robot; it waits there until a robot assigned to it picks it up.
+* A robot picks its assigned order up when it stands on the order's cell
+  and is empty, and fulfils it on reaching any entrance.
+* Humans block cells: no robot enters a human's cell and no human enters a
+  robot's. Humans keep off entrances (robot-only docking cells).
+
+Conflicts are resolved deterministically, lower robot id first: a robot
+whose target cell is taken keeps its cell; chains (a robot entering a cell
+its occupant leaves in the same tick) and rotations of three or more robots
+move; head-on swaps do not.
+
+All state lives in numpy arrays indexed by robot id, human id, cell id or
+order id; policies get a :class:`WorldView` of read-only arrays.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from whsim.layout import Action, Cell, Layout
+
+__all__ = ["NO_ORDER", "OrderStatus", "StepOutcome", "World", "WorldView"]
+
+NO_ORDER = -1
+"""Marker for "no order" in robot and cell arrays."""
+
+_STAY = int(Action.STAY)
+
+
+class OrderStatus(enum.IntEnum):
+    """Where an order is in its life."""
+
+    WAITING = 0
+    CARRIED = 1
+    FULFILLED = 2
+    LOST = 3
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What one tick did, per robot (boolean arrays of length ``robots``).
+
+    Attributes:
+        moved: The robot changed cell.
+        blocked: The robot asked to move and could not (wall, robot, human,
+            full entrance, head-on swap).
+        picked: The robot picked up its assigned order this tick.
+        dropped: The robot fulfilled an order this tick.
+        stalled: The robot's blocked streak reached the patience this tick.
+    """
+
+    moved: np.ndarray
+    blocked: np.ndarray
+    picked: np.ndarray
+    dropped: np.ndarray
+    stalled: np.ndarray
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+class World:
+    """The mutable state of one warehouse day.
+
+    Args:
+        layout: The static floor.
+        start_cells: Cell of each robot at the start (defines the fleet size).
+            Non-entrance start cells must be distinct.
+        entrance_capacity: Robots an entrance holds at once; None = no limit.
+        patience: Blocked steps in a row that count as a stall (navigators
+            side-step from then on).
+        human_cells: Cell of each human at the start (none by default).
+        expected_orders: Initial size of the order arrays (they grow as needed).
+
+    The world does not keep time; the driver passes the time stamp of each
+    event (``add_order(..., time)``, ``step(..., time)``).
+    """
+
+    def __init__(
+        self,
+        layout: Layout,
+        start_cells: np.ndarray | list[int],
+        *,
+        entrance_capacity: int | None = None,
+        patience: int = 10,
+        human_cells: np.ndarray | list[int] | None = None,
+        expected_orders: int = 1024,
+    ) -> None:
+        self.layout = layout
+        n = layout.n_cells
+        start = np.asarray(start_cells, dtype=np.int64)
+        if start.ndim != 1 or len(start) == 0:
+            raise ValueError("a world needs at least one robot")
+        if np.any((start < 0) | (start >= n)):
+            raise ValueError(f"start cells must be cell ids in 0..{n - 1}")
+        self.n_robots = len(start)
+        self.entrance_capacity = entrance_capacity
+        self.patience = int(patience)
+
+        # Capacity of each cell: one robot, or the entrance capacity.
+        cap = np.ones(n, dtype=np.int64)
+        cap[layout.entrances] = entrance_capacity if entrance_capacity else self.n_robots
+        self._cell_capacity = cap
+        occupancy = np.bincount(start, minlength=n)
+        if np.any(occupancy > cap):
+            bad = int(np.flatnonzero(occupancy > cap)[0])
+            raise ValueError(
+                f"start cells put {occupancy[bad]} robots on cell {bad} "
+                f"{tuple(layout.coords[bad])}, which holds {cap[bad]}"
+            )
+
+        r = self.n_robots
+        self._robot_cell = start.copy()
+        self._robot_load = np.full(r, NO_ORDER, dtype=np.int64)
+        self._robot_order = np.full(r, NO_ORDER, dtype=np.int64)
+        self._blocked_streak = np.zeros(r, dtype=np.int64)
+        self._occupancy = occupancy.astype(np.int64)
+
+        humans = np.asarray([] if human_cells is None else human_cells, dtype=np.int64)
+        self._human_cell = humans.copy()
+        self._human_at = np.zeros(n, dtype=bool)
+        if len(humans):
+            if len(np.unique(humans)) != len(humans):
+                raise ValueError("two humans cannot start on one cell")
+            if np.any(layout.is_entrance[humans]) or np.any(occupancy[humans] > 0):
+                raise ValueError("humans cannot start on an entrance or a robot's cell")
+            self._human_at[humans] = True
+
+        self._cell_order = np.full(n, NO_ORDER, dtype=np.int64)
+        self._n_waiting = 0
+        m = max(int(expected_orders), 16)
+        self._n_orders = 0
+        self._order_cell = np.zeros(m, dtype=np.int64)
+        self._order_class = np.zeros(m, dtype=np.int64)
+        self._order_arrival = np.zeros(m, dtype=np.float64)
+        self._order_pickup = np.full(m, np.nan)
+        self._order_dropoff = np.full(m, np.nan)
+        self._order_robot = np.full(m, -1, dtype=np.int64)  # robot that picked it up
+        self._order_status = np.zeros(m, dtype=np.int8)
+
+        # Per-robot counters for the day.
+        self.distance = np.zeros(r, dtype=np.int64)
+        self.fulfilled = np.zeros(r, dtype=np.int64)
+        self.pickups = np.zeros(r, dtype=np.int64)
+        self.idle_steps = np.zeros(r, dtype=np.int64)
+        self.blocked_steps = np.zeros(r, dtype=np.int64)
+        self.stalls = np.zeros(r, dtype=np.int64)
+        self.visits = np.zeros((r, n), dtype=np.int64)
+        self._visits_flat = self.visits.reshape(-1)  # a view: robot i's row starts at i * n
+        self._visit_base = np.arange(r, dtype=np.int64) * n
+        self.arrivals_by_cell = np.zeros(n, dtype=np.int64)
+        self.lost = 0
+
+        self._robot_ids = np.arange(r, dtype=np.int64)
+        # A human_at lookup with index -1 (a move off the grid) reads False.
+        self._human_at = np.concatenate([self._human_at, [False]])
+        self._view = WorldView(self)
+
+    # ---------------------------------------------------------------- views
+    @property
+    def view(self) -> WorldView:
+        """The read-only view handed to policies."""
+        return self._view
+
+    @property
+    def n_orders(self) -> int:
+        """Orders that have arrived so far (lost ones included)."""
+        return self._n_orders
+
+    @property
+    def n_waiting(self) -> int:
+        """Orders waiting on a cell for pickup."""
+        return self._n_waiting
+
+    # --------------------------------------------------------------- orders
+    def add_order(self, cell: Cell, order_class: int, time: float) -> tuple[int, bool]:
+        """An order arrives at ``cell``.
+
+        Returns:
+            ``(order_id, lost)``. An order arriving on a cell that already
+            holds a waiting order is lost: two orders never share a cell.
+        """
+        oid = self._n_orders
+        if oid == len(self._order_cell):
+            self._grow_orders()
+        self._n_orders += 1
+        self._order_cell[oid] = cell
+        self._order_class[oid] = order_class
+        self._order_arrival[oid] = time
+        self.arrivals_by_cell[cell] += 1
+        if self._cell_order[cell] != NO_ORDER:
+            self._order_status[oid] = OrderStatus.LOST
+            self.lost += 1
+            return oid, True
+        self._order_status[oid] = OrderStatus.WAITING
+        self._cell_order[cell] = oid
+        self._n_waiting += 1
+        return oid, False
+
+    def _grow_orders(self) -> None:
+        m = len(self._order_cell)
+        for name, fill in (
+            ("_order_cell", 0),
+            ("_order_class", 0),
+            ("_order_arrival", 0.0),
+            ("_order_pickup", np.nan),
+            ("_order_dropoff", np.nan),
+            ("_order_robot", -1),
+            ("_order_status", 0),
+        ):
+            old = getattr(self, name)
+            new = np.full(2 * m, fill, dtype=old.dtype)
+            new[:m] = old
+            setattr(self, name, new)
+        self._view = WorldView(self)
+
+    def waiting_orders(self) -> np.ndarray:
+        """Ids of the orders waiting for pickup, ascending (arrival order)."""
+        if self._n_waiting == 0:
+            return np.empty(0, dtype=np.int64)
+        ids = self._cell_order[self._cell_order != NO_ORDER]
+        ids.sort()
+        return ids
+
+    # ----------------------------------------------------------- assignment
+    def assign(self, assignment: np.ndarray) -> None:
+        """Apply a dispatcher's decision.
+
+        Args:
+            assignment: For each robot the order it serves next (to pick up;
+                for a loaded robot, after its drop-off), or ``NO_ORDER``.
+                Replaces the previous assignment: a robot may be reassigned
+                on its way.
+
+        Raises:
+            ValueError: An order is given to two robots or is not waiting.
+        """
+        a = np.asarray(assignment, dtype=np.int64)
+        if a.shape != (self.n_robots,):
+            raise ValueError(f"assignment must have one entry per robot ({self.n_robots})")
+        if (a == self._robot_order).all():
+            return  # unchanged (the usual case): nothing to check
+        given = a[a != NO_ORDER]
+        if len(given):
+            if given.max() >= self._n_orders or given.min() < 0:
+                raise ValueError(f"assignment names unknown orders: {given.tolist()}")
+            if len(given) > 1 and len(np.unique(given)) != len(given):
+                raise ValueError(f"an order may have only one robot: {a.tolist()}")
+            if np.any(self._order_status[given] != OrderStatus.WAITING):
+                raise ValueError(f"only waiting orders can be assigned: {given.tolist()}")
+        self._robot_order[:] = a
+
+    # ----------------------------------------------------------------- goals
+    def goals(self, idle_return: bool = False) -> np.ndarray:
+        """The cell each robot is heading for under the rules.
+
+        A loaded robot heads to the nearest entrance; an empty robot with an
+        order to its order's cell; an idle robot stays, or with
+        ``idle_return`` parks at the nearest entrance that has room.
+        """
+        cell = self._robot_cell
+        goal = cell.copy()
+        loaded = self._robot_load != NO_ORDER
+        assigned = (self._robot_order != NO_ORDER) & ~loaded
+        goal[assigned] = self._order_cell[self._robot_order[assigned]]
+        goal[loaded] = self.layout.nearest_entrance[cell[loaded]]
+        if idle_return:
+            idle = ~loaded & ~assigned & ~self.layout.is_entrance[cell]
+            if idle.any():
+                ent = self.layout.nearest_entrance[cell[idle]]
+                room = self._occupancy[ent] < self._cell_capacity[ent]
+                goal[np.flatnonzero(idle)[room]] = ent[room]
+        return goal
+
+    def has_work(self, idle_return: bool = False) -> bool:
+        """Whether a fleet tick could change anything now.
+
+        False when no robot carries or is assigned an order, no order waits,
+        and (with ``idle_return``) every idle robot is parked or cannot park.
+        The engine skips ahead while this is False.
+        """
+        if self._n_waiting or np.any(self._robot_load != NO_ORDER):
+            return True
+        if np.any(self._robot_order != NO_ORDER):
+            return True
+        if idle_return:
+            return bool(np.any(self.goals(True) != self._robot_cell))
+        return False
+
+    # ------------------------------------------------------------------ tick
+    def step(self, moves: np.ndarray, time: float) -> StepOutcome:
+        """One fleet tick: resolve and apply moves, then drop-offs and pickups.
+
+        Args:
+            moves: One :class:`~whsim.layout.Action` per robot.
+            time: Time stamp of the end of the tick (pickup / drop-off time).
+        """
+        moves = np.asarray(moves, dtype=np.int64)
+        cur = self._robot_cell
+        asked = moves != _STAY
+        final = self._resolve(cur, self.layout.neighbors[cur, moves])
+        moved = final != cur
+        blocked = asked & ~moved
+
+        if moved.any():
+            self._occupancy[:] = np.bincount(final, minlength=self.layout.n_cells)
+            self._visits_flat[self._visit_base + final] += moved
+            cur[:] = final
+            self.distance += moved
+
+        load, order = self._robot_load, self._robot_order
+        loaded = load != NO_ORDER
+        # Idle = no load and no assignment during this tick.
+        self.idle_steps += ~loaded & (order == NO_ORDER)
+
+        streak = self._blocked_streak
+        streak += 1
+        streak *= blocked
+        stalled = streak == self.patience
+        self.blocked_steps += blocked
+        self.stalls += stalled
+
+        # Drop-offs: a loaded robot on any entrance fulfils its order.
+        dropped = loaded & self.layout.is_entrance[cur]
+        if dropped.any():
+            oids = load[dropped]
+            self._order_status[oids] = OrderStatus.FULFILLED
+            self._order_dropoff[oids] = time
+            self.fulfilled += dropped
+            load[dropped] = NO_ORDER
+            loaded &= ~dropped
+
+        # Pickups: an empty robot standing on its assigned order's cell. A
+        # robot that just dropped off is on an entrance, where no order waits.
+        picked = ~loaded & (order != NO_ORDER)
+        if picked.any():
+            picked &= self._order_cell[np.maximum(order, 0)] == cur
+            if picked.any():
+                oids = order[picked]
+                self._order_status[oids] = OrderStatus.CARRIED
+                self._order_pickup[oids] = time
+                self._order_robot[oids] = self._robot_ids[picked]
+                self._cell_order[self._order_cell[oids]] = NO_ORDER
+                self._n_waiting -= len(oids)
+                load[picked] = oids
+                order[picked] = NO_ORDER
+                self.pickups += picked
+        return StepOutcome(moved, blocked, picked, dropped, stalled)
+
+    def _resolve(self, cur: np.ndarray, want: np.ndarray) -> np.ndarray:
+        """Final cell of each robot after conflict resolution (lower id first)."""
+        tgt = np.where((want < 0) | self._human_at[want], cur, want)
+        moving = tgt != cur
+        if not moving.any():
+            return cur.copy()
+        if self.n_robots == 1:
+            return tgt
+        cap = self._cell_capacity
+        if not self._occupancy[tgt[moving]].any():
+            # Every mover heads for an empty cell: no head-on swap and no
+            # robot keeping its cell is in the way; only movers can collide.
+            occ = np.bincount(tgt, minlength=self.layout.n_cells)
+            if (occ[tgt] <= cap[tgt]).all():
+                return tgt
+        else:
+            # Head-on: i goes to j's cell while j goes to i's. Neither moves.
+            swap = (tgt[:, None] == cur[None, :]) & (cur[:, None] == tgt[None, :])
+            swap &= moving[:, None] & moving[None, :]
+            if swap.any():
+                moving &= ~swap.any(axis=1)
+        ids = self._robot_ids
+        r = self.n_robots
+        pos = np.arange(r)
+        # A robot that keeps its cell holds it; among movers into one cell the
+        # lower id goes first, up to the cell's capacity. Reverting a mover
+        # can block the robot behind it, so repeat until nothing changes.
+        while True:
+            final = np.where(moving, tgt, cur)
+            order = np.lexsort((ids, moving, final))
+            f = final[order]
+            start = np.ones(r, dtype=bool)
+            start[1:] = f[1:] != f[:-1]
+            rank = pos - np.maximum.accumulate(np.where(start, pos, 0))
+            over = order[(rank >= cap[f]) & moving[order]]
+            if len(over) == 0:
+                return final
+            moving[over] = False
+
+    # ---------------------------------------------------------------- humans
+    def move_humans(self, directions: np.ndarray) -> None:
+        """Move each human one cell in the given direction, if it is free.
+
+        Humans move one after another in id order; a human whose target cell
+        is a wall, an entrance, a robot or another human stays.
+        """
+        nb = self.layout.neighbors
+        is_ent = self.layout.is_entrance
+        for h, d in enumerate(directions):
+            c = self._human_cell[h]
+            t = nb[c, d]
+            if t < 0 or t == c or is_ent[t] or self._occupancy[t] or self._human_at[t]:
+                continue
+            self._human_at[c] = False
+            self._human_at[t] = True
+            self._human_cell[h] = t
+
+    # ------------------------------------------------------------ bookkeeping
+    def skip_idle(self, steps: int) -> None:
+        """Account ``steps`` ticks in which no robot had anything to do."""
+        self.idle_steps += steps
+        self._blocked_streak[:] = 0
+
+    def order_table(self) -> dict[str, np.ndarray]:
+        """Per-order arrays for the day's log (copies)."""
+        m = self._n_orders
+        return {
+            "id": np.arange(m),
+            "cell": self._order_cell[:m].copy(),
+            "class": self._order_class[:m].copy(),
+            "arrival": self._order_arrival[:m].copy(),
+            "pickup": self._order_pickup[:m].copy(),
+            "dropoff": self._order_dropoff[:m].copy(),
+            "robot": self._order_robot[:m].copy(),
+            "status": self._order_status[:m].copy(),
+        }
+
+    def check_invariants(self) -> None:
+        """Raise AssertionError when a rule is broken (for tests)."""
+        n = self.layout.n_cells
+        occ = np.bincount(self._robot_cell, minlength=n)
+        assert np.array_equal(occ, self._occupancy), "occupancy out of sync"
+        assert np.all(occ <= self._cell_capacity), "a cell holds too many robots"
+        assert not np.any(self._human_at[self._robot_cell]), "a robot stands on a human"
+        ro = self._robot_order[self._robot_order != NO_ORDER]
+        assert len(np.unique(ro)) == len(ro), "an order has two robots"
+        ld = self._robot_load[self._robot_load != NO_ORDER]
+        assert len(np.unique(ld)) == len(ld), "an order is carried twice"
+        st = self._order_status[: self._n_orders]
+        waiting = np.flatnonzero(st == OrderStatus.WAITING)
+        assert len(waiting) == self._n_waiting, "waiting count out of sync"
+        assert np.all(self._cell_order[self._order_cell[waiting]] == waiting)
+        assert int((st == OrderStatus.CARRIED).sum()) == len(ld), "carried count out of sync"
+
+
+class WorldView:
+    """Read-only access to a :class:`World` for policies.
+
+    Every array is a non-writeable view of the live state (the world updates
+    its arrays in place, so a view stays current): a policy that tries to
+    change the world gets ``ValueError: assignment destination is read-only``.
+
+    Attributes:
+        layout: The static floor.
+        n_robots: Fleet size.
+        patience: Blocked steps in a row after which a robot should side-step.
+        robot_cell: Cell of each robot.
+        robot_load: Order each robot carries, or ``NO_ORDER``.
+        robot_order: Order each robot is assigned (to serve next), or ``NO_ORDER``.
+        blocked_streak: Steps each robot has been blocked in a row.
+        human_cell: Cell of each human.
+        human_at: Per cell: a human stands there.
+        occupancy: Per cell: robots standing there.
+        cell_capacity: Per cell: robots it holds (1, or the entrance capacity).
+        cell_order: Per cell: the waiting order there, or ``NO_ORDER``.
+        order_cell: Per order id: its cell.
+        order_class: Per order id: its demand class index.
+        order_arrival: Per order id: its arrival time in steps.
+    """
+
+    def __init__(self, world: World) -> None:
+        w = world
+        self._w = w
+        self.layout: Layout = w.layout
+        self.n_robots: int = w.n_robots
+        self.patience: int = w.patience
+        self.robot_cell = _readonly(w._robot_cell)
+        self.robot_load = _readonly(w._robot_load)
+        self.robot_order = _readonly(w._robot_order)
+        self.blocked_streak = _readonly(w._blocked_streak)
+        self.human_cell = _readonly(w._human_cell)
+        self.human_at = _readonly(w._human_at[: w.layout.n_cells])
+        self.occupancy = _readonly(w._occupancy)
+        self.cell_capacity = _readonly(w._cell_capacity)
+        self.cell_order = _readonly(w._cell_order)
+        self.order_cell = _readonly(w._order_cell)
+        self.order_class = _readonly(w._order_class)
+        self.order_arrival = _readonly(w._order_arrival)
+
+    @property
+    def n_waiting(self) -> int:
+        """Orders waiting for pickup."""
+        return self._w._n_waiting
+
+    @property
+    def n_orders(self) -> int:
+        """Orders that have arrived so far."""
+        return self._w._n_orders
+
+    def waiting_orders(self) -> np.ndarray:
+        """Ids of the waiting orders, ascending."""
+        return self._w.waiting_orders()
+
+    def goals(self, idle_return: bool = False) -> np.ndarray:
+        """Each robot's goal cell under the rules (see :meth:`World.goals`)."""
+        return self._w.goals(idle_return)
