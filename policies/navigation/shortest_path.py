@@ -96,13 +96,13 @@ class ShortestPath:
         for i, j in zip(*np.nonzero(np.triu(pair, 1)), strict=True):
             i, j = int(i), int(j)
             # On an entrance with room the other robot can come in if we wait.
-            for a, b in ((i, j), (j, i)):
+            for a in (i, j):
                 c = cells[a]
                 if is_ent[c] and view.occupancy[c] < view.cell_capacity[c]:
                     acts[a] = _STAY
                     break
             else:
-                for a, b in ((j, i), (i, j)):
+                for a, b in ((j, i), (i, j)):  # the higher id steps aside first
                     step = self._step_aside(view, goals[a], cells[a], cells[b], tgt, full)
                     if step != _STAY:
                         acts[a] = step
