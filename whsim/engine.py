@@ -217,7 +217,9 @@ class DayEngine:
     def _arrivals(self):
         env, world = self.env, self.world
         arr = self.arrivals
-        for t, cell, cls in zip(arr.times.tolist(), arr.cells.tolist(), arr.classes.tolist(), strict=True):
+        for t, cell, cls in zip(
+            arr.times.tolist(), arr.cells.tolist(), arr.classes.tolist(), strict=True
+        ):
             yield env.timeout(t - env.now)
             world.add_order(cell, cls, t)
             if self._wake is not None and not self._wake.triggered:

@@ -120,8 +120,7 @@ class Layout:
             cell = self.cell_at(int(r), int(c))
             if cell < 0:
                 raise LayoutError(
-                    f"{name}: entrance ({r}, {c}) is not a free cell of the "
-                    f"{rows} x {cols} grid"
+                    f"{name}: entrance ({r}, {c}) is not a free cell of the {rows} x {cols} grid"
                 )
             if cell in ent:
                 raise LayoutError(f"{name}: entrance ({r}, {c}) is listed twice")
