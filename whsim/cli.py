@@ -1,0 +1,358 @@
+"""The ``whsim`` command line (Typer).
+
+Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``.
+Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
+``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
+on stdout). Bad input prints a one- or two-line error and exits 2; Ctrl-C
+keeps the finished days, marks the run ``incomplete`` and exits 130.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from whsim.errors import WhsimError
+
+app = typer.Typer(
+    name="whsim",
+    help="Simulate warehouse robot fleets and compare dispatch policies.",
+    no_args_is_help=False,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+GLOBAL_FLAGS = ("--debug", "--quiet", "--json")
+
+
+@dataclass
+class _Options:
+    debug: bool = False
+    quiet: bool = False
+    json: bool = False
+
+
+OPTS = _Options()
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+
+
+@app.callback()
+def _global(
+    debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No tables or progress.")] = False,
+    json_: Annotated[
+        bool, typer.Option("--json", help="Print a machine-readable summary on stdout.")
+    ] = False,
+) -> None:
+    """Simulate warehouse robot fleets and compare dispatch policies."""
+    OPTS.debug |= debug
+    OPTS.quiet |= quiet
+    OPTS.json |= json_
+
+
+# ------------------------------------------------------------------ helpers
+def _command_line() -> list[str]:
+    return ["whsim", *sys.argv[1:]]
+
+
+def _load(scenario: str, seed: int | None, horizon: int | None, days: int | None):
+    from whsim.scenario import load_scenario
+
+    return load_scenario(scenario, seed=seed, horizon=horizon, days=days)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err,
+        disable=OPTS.quiet or OPTS.json,
+        transient=True,
+    )
+
+
+def _seeds(scenario) -> dict[str, Any]:
+    return {
+        "scenario_seed": scenario.seed,
+        "day_seed": "SeedSequence(scenario_seed, spawn_key=(day,))",
+        "streams": ["arrivals", "classes", "humans", "dispatcher", "navigator"],
+        "days": list(range(1, scenario.days + 1)),
+    }
+
+
+def _run_json(run, out_dir: Path) -> dict[str, Any]:
+    summary = run.summary()
+    return {
+        "scenario": run.scenario.name,
+        "label": run.label,
+        "dispatcher": run.dispatcher,
+        "navigator": run.navigator,
+        "out": str(out_dir),
+        "complete": run.complete,
+        "days": json.loads(summary.to_json(orient="records")),
+        "mean": json.loads(summary.drop(columns=["day"]).mean(numeric_only=True).to_json()),
+    }
+
+
+def _check_out_dir(out_dir: Path, force: bool) -> None:
+    if out_dir.exists() and any(out_dir.iterdir()) and not force:
+        raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
+
+
+def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
+    """Simulate, writing the run folder after each day; returns the run."""
+    from whsim.engine import simulate
+    from whsim.report.render import write_run
+
+    def after_day(partial) -> None:
+        write_run(
+            partial,
+            out_dir,
+            command=_command_line(),
+            seeds=_seeds(scenario),
+            force=True,
+            plots=False,
+        )
+        progress.advance(task)
+
+    try:
+        run = simulate(scenario, policy, navigator=navigator, on_day=after_day)
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "result", None)
+        if partial is not None and partial.days:
+            write_run(partial, out_dir, command=_command_line(), seeds=_seeds(scenario), force=True)
+        raise
+    write_run(run, out_dir, command=_command_line(), seeds=_seeds(scenario), force=True)
+    return run
+
+
+# ----------------------------------------------------------------- commands
+ScenarioArg = Annotated[
+    str, typer.Argument(help="A scenario YAML path or a shipped scenario name.")
+]
+DaysOpt = Annotated[int | None, typer.Option("--days", help="Days to simulate.", min=1)]
+SeedOpt = Annotated[int | None, typer.Option("--seed", help="Override the scenario seed.", min=0)]
+HorizonOpt = Annotated[
+    int | None, typer.Option("--horizon", help="Override the steps per day.", min=1)
+]
+OutOpt = Annotated[Path | None, typer.Option("--out", help="Report folder.")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Overwrite an existing report folder.")]
+
+
+@app.command()
+def run(
+    scenario: ScenarioArg = "default",
+    policy: Annotated[
+        str | None, typer.Option("--policy", help="Dispatcher: NAME or NAME:key=value;...")
+    ] = None,
+    navigator: Annotated[
+        str | None, typer.Option("--navigator", help="Navigator: NAME or NAME:key=value;...")
+    ] = None,
+    days: DaysOpt = None,
+    seed: SeedOpt = None,
+    horizon: HorizonOpt = None,
+    out_dir: OutOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Simulate days of a scenario under one policy and write its report."""
+    from whsim.engine import policy_label, resolve_policies
+    from whsim.report.terminal import print_run
+
+    scn = _load(scenario, seed, horizon, days)
+    d_spec, n_spec = resolve_policies(scn, policy, navigator)
+    label = policy_label(d_spec, n_spec)
+    from whsim.report.compare import run_folder_name
+
+    target = out_dir or Path("reports") / "runs" / scn.name / run_folder_name(label)
+    _check_out_dir(target, force)
+    with _progress() as progress:
+        task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
+        result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+    if OPTS.json:
+        out.print_json(data=_run_json(result, target))
+        return
+    if not OPTS.quiet:
+        print_run(result, out)
+        out.print(f"Report: {target / 'report.md'}")
+
+
+@app.command()
+def compare(
+    scenario: ScenarioArg = "default",
+    policies: Annotated[
+        str, typer.Option("--policies", help="Comma-separated dispatcher specs.")
+    ] = "asnas,asnas-swap",
+    navigators: Annotated[
+        str | None, typer.Option("--navigators", help="Comma-separated navigator specs.")
+    ] = None,
+    days: DaysOpt = None,
+    seed: SeedOpt = None,
+    horizon: HorizonOpt = None,
+    out_dir: OutOpt = None,
+    force: ForceOpt = False,
+) -> None:
+    """Run several policies on the same days (same arrivals) and compare them."""
+    from whsim.engine import resolve_policies, simulate
+    from whsim.report.compare import write_compare
+    from whsim.report.terminal import print_compare
+
+    scn = _load(scenario, seed, horizon, days)
+    d_list = [p.strip() for p in policies.split(",") if p.strip()]
+    n_list = [n.strip() for n in navigators.split(",") if n.strip()] if navigators else [None]
+    if not d_list:
+        raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
+    pairs = [(d, n) for d in d_list for n in n_list]
+    for d, n in pairs:
+        from policies.base import make_dispatcher, make_navigator
+
+        d_spec, n_spec = resolve_policies(scn, d, n)
+        make_dispatcher(d_spec)
+        make_navigator(n_spec)
+    target = out_dir or Path("reports") / "runs" / scn.name / "compare"
+    _check_out_dir(target, force)
+    runs = []
+    with _progress() as progress:
+        task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=len(pairs) * scn.days)
+        try:
+            for d, n in pairs:
+                runs.append(simulate(scn, d, navigator=n, on_day=lambda _r: progress.advance(task)))
+        except KeyboardInterrupt as exc:
+            partial = getattr(exc, "result", None)
+            if partial is not None and partial.days:
+                runs.append(partial)
+            if runs:
+                write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
+            raise
+    write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
+    if OPTS.json:
+        out.print_json(data={"out": str(target), "runs": [_run_json(r, target) for r in runs]})
+        return
+    if not OPTS.quiet:
+        print_compare(runs, out)
+        out.print(f"Report: {target / 'compare.md'}")
+
+
+@app.command()
+def validate(
+    files: Annotated[list[str], typer.Argument(help="Scenario YAML paths or shipped names.")],
+) -> None:
+    """Check scenario files; print each problem as file:line: field: message."""
+    from whsim.scenario import load_scenario
+
+    problems: list[str] = []
+    for f in files:
+        try:
+            scn = load_scenario(f)
+            scn.build_layout()
+        except WhsimError as exc:
+            problems.extend(str(exc).splitlines())
+        else:
+            if not OPTS.quiet and not OPTS.json:
+                out.print(f"{f}: ok ({scn.name})")
+    if OPTS.json:
+        out.print_json(data={"ok": not problems, "problems": problems})
+    for p in problems:
+        err.print(p, markup=False, highlight=False)
+    if problems:
+        raise typer.Exit(EXIT_BAD_INPUT)
+
+
+@app.command()
+def schema() -> None:
+    """Print the JSON Schema of scenario YAML (for editor completion)."""
+    from whsim.scenario import scenario_json_schema
+
+    sys.stdout.write(json.dumps(scenario_json_schema(), indent=2) + "\n")
+
+
+@app.command("policies")
+def list_policies() -> None:
+    """List the dispatchers and navigators, with one-line docs."""
+    from policies.base import available_dispatchers, available_navigators
+
+    d, n = available_dispatchers(), available_navigators()
+    if OPTS.json:
+        out.print_json(data={"dispatchers": d, "navigators": n})
+        return
+    for title, table in (("Dispatchers", d), ("Navigators", n)):
+        out.print(f"{title}:", markup=False)
+        width = max(map(len, table)) if table else 0
+        for name, doc in table.items():
+            out.print(f"  {name:<{width}}  {doc}", markup=False, highlight=False)
+
+
+# --------------------------------------------------------------------- main
+def _split_global_flags(argv: list[str]) -> list[str]:
+    rest = []
+    for arg in argv:
+        if arg == "--debug":
+            OPTS.debug = True
+        elif arg == "--quiet":
+            OPTS.quiet = True
+        elif arg == "--json":
+            OPTS.json = True
+        else:
+            rest.append(arg)
+    return rest
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``whsim`` console script."""
+    import click
+
+    args = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
+    try:
+        code = app(args=args, prog_name="whsim", standalone_mode=False)
+        # Without standalone mode click returns typer.Exit's code instead of exiting.
+        if isinstance(code, int) and code:
+            sys.exit(code)
+    except WhsimError as exc:
+        if OPTS.debug:
+            raise
+        for line in str(exc).splitlines() or ["error"]:
+            err.print(
+                f"error: {line}" if not line.startswith(" ") else line,
+                markup=False,
+                highlight=False,
+            )
+        sys.exit(EXIT_BAD_INPUT)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        if OPTS.debug:
+            raise
+        exc.show()
+        sys.exit(EXIT_BAD_INPUT)
+    except click.exceptions.Abort:
+        err.print("interrupted", markup=False)
+        sys.exit(EXIT_INTERRUPTED)
+    except KeyboardInterrupt as exc:
+        if OPTS.debug:
+            raise
+        partial = getattr(exc, "result", None)
+        done = len(partial.days) if partial is not None else 0
+        err.print(
+            f"interrupted: {done} day(s) finished and kept; the report is marked incomplete "
+            f"({shlex.join(_command_line())})",
+            markup=False,
+            highlight=False,
+        )
+        sys.exit(EXIT_INTERRUPTED)
+
+
+if __name__ == "__main__":
+    main()
