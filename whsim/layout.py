@@ -154,10 +154,13 @@ class Layout:
             self._move_table = table
             self._move_table.flags.writeable = False
 
-        ent_d = self.distances_from(self.entrances)
+        # Rows in ascending cell id, so argmin's first-minimum rule picks the
+        # lowest entrance id on ties whatever order the entrances were listed in.
+        by_id = np.sort(self.entrances)
+        ent_d = self.distances_from(by_id)
         self.entrance_distance = ent_d.min(axis=0)
         self.entrance_distance.flags.writeable = False
-        self.nearest_entrance = self.entrances[np.argmin(ent_d, axis=0)]
+        self.nearest_entrance = by_id[np.argmin(ent_d, axis=0)]
         self.nearest_entrance.flags.writeable = False
 
     # ------------------------------------------------------------------ build

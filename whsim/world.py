@@ -234,7 +234,8 @@ class World:
             new = np.full(2 * m, fill, dtype=old.dtype)
             new[:m] = old
             setattr(self, name, new)
-        self._view = WorldView(self)
+        # Rebind, not replace: a policy holding the view must see the new orders.
+        self._view._bind_orders()
 
     def waiting_orders(self) -> np.ndarray:
         """Ids of the orders waiting for pickup, ascending (arrival order)."""
@@ -277,22 +278,62 @@ class World:
         """The cell each robot is heading for under the rules.
 
         A loaded robot heads to the nearest entrance; an empty robot with an
-        order to its order's cell; an idle robot stays, or with
-        ``idle_return`` parks at the nearest entrance that has room.
+        order to its order's cell. An idle robot stays where it is, or with
+        ``idle_return`` parks at its nearest entrance if that has spare room.
+        Spare room is the capacity left after the robots standing there and
+        the loaded robots heading there: parking never takes a drop-off slot.
+        For the same reason an idle robot parked on an entrance that loaded
+        robots need steps off to a free neighbouring cell (highest robot ids
+        first, as many as needed), whatever the idle mode, so an idle robot
+        never blocks a delivery.
         """
+        layout = self.layout
         cell = self._robot_cell
         goal = cell.copy()
         loaded = self._robot_load != NO_ORDER
         assigned = (self._robot_order != NO_ORDER) & ~loaded
         goal[assigned] = self._order_cell[self._robot_order[assigned]]
-        goal[loaded] = self.layout.nearest_entrance[cell[loaded]]
+        any_loaded = loaded.any()
+        if any_loaded:
+            goal[loaded] = layout.nearest_entrance[cell[loaded]]
+        if not (any_loaded or idle_return):
+            return goal
+        idle = ~loaded & ~assigned
+        if not idle.any():
+            return goal
+        spare = self._cell_capacity - self._occupancy
+        if any_loaded:
+            spare = spare - np.bincount(goal[loaded], minlength=layout.n_cells)
+            short = idle & layout.is_entrance[cell] & (spare[cell] < 0)
+            if short.any():
+                self._vacate(np.flatnonzero(short), spare, goal)
         if idle_return:
-            idle = ~loaded & ~assigned & ~self.layout.is_entrance[cell]
-            if idle.any():
-                ent = self.layout.nearest_entrance[cell[idle]]
-                room = self._occupancy[ent] < self._cell_capacity[ent]
-                goal[np.flatnonzero(idle)[room]] = ent[room]
+            away = np.flatnonzero(idle & ~layout.is_entrance[cell])
+            if len(away):
+                ent = layout.nearest_entrance[cell[away]]
+                room = spare[ent] > 0
+                goal[away[room]] = ent[room]
         return goal
+
+    def _vacate(self, robots: np.ndarray, spare: np.ndarray, goal: np.ndarray) -> None:
+        """Send idle robots off entrances that loaded robots need (see :meth:`goals`)."""
+        nb = self.layout.neighbors
+        needed = {}
+        for robot in robots[::-1].tolist():  # highest id first
+            e = int(self._robot_cell[robot])
+            left = needed.setdefault(e, -int(spare[e]))
+            if left <= 0:
+                continue
+            for c in nb[e, 1:].tolist():
+                if (
+                    c >= 0
+                    and not self.layout.is_entrance[c]
+                    and self._occupancy[c] == 0
+                    and not self._human_at[c]
+                ):
+                    goal[robot] = c
+                    needed[e] = left - 1
+                    break
 
     def has_work(self, idle_return: bool = False) -> bool:
         """Whether a fleet tick could change anything now.
@@ -504,6 +545,11 @@ class WorldView:
         self.occupancy = _readonly(w._occupancy)
         self.cell_capacity = _readonly(w._cell_capacity)
         self.cell_order = _readonly(w._cell_order)
+        self._bind_orders()
+
+    def _bind_orders(self) -> None:
+        """(Re)take views of the per-order arrays (the world grows them by copying)."""
+        w = self._w
         self.order_cell = _readonly(w._order_cell)
         self.order_class = _readonly(w._order_class)
         self.order_arrival = _readonly(w._order_arrival)

@@ -145,15 +145,43 @@ class ShortestPath:
         waiting = active & (view.blocked_streak > 0) & (acts != _STAY)
         if not waiting.any():
             return
-        nbrs = view.layout.neighbors
+        layout = view.layout
+        nbrs = layout.neighbors
         wanted = nbrs[cells[waiting], acts[waiting]]
         idle = (~active) & (view.robot_load == NO_ORDER) & (view.robot_order == NO_ORDER)
         movers = np.flatnonzero(idle & np.isin(cells, wanted))
         if len(movers) == 0:
             return
         avoid = set(wanted.tolist()) | set(cells[active].tolist())
+
+        def refuge(cell: int, also_avoid: set[int]) -> int:
+            # A free, non-entrance neighbour off the blocked robots' way.
+            nb = nbrs[cell]
+            options = [
+                a
+                for a in _MOVES
+                if nb[a] >= 0
+                and not full[nb[a]]
+                and not layout.is_entrance[nb[a]]
+                and nb[a] not in avoid
+                and nb[a] not in also_avoid
+            ]
+            return options[int(self._rng.integers(len(options)))] if options else _STAY
+
+        waiting_robots = np.flatnonzero(waiting)
         for robot in movers.tolist():
-            nb = nbrs[cells[robot]]
-            options = [a for a in _MOVES if nb[a] >= 0 and not full[nb[a]] and nb[a] not in avoid]
-            if options:
-                acts[robot] = options[int(self._rng.integers(len(options)))]
+            step = refuge(cells[robot], set())
+            if step != _STAY:
+                acts[robot] = step
+                continue
+            # Boxed in (a robot parked at a dead-end entrance): the robot that
+            # wants in backs off and the idle one moves out into its cell.
+            for other in waiting_robots[wanted == cells[robot]].tolist():
+                if not full[cells[other]] and nbrs[cells[other], acts[other]] != cells[robot]:
+                    continue
+                back = refuge(cells[other], {int(cells[robot])})
+                if back != _STAY:
+                    acts[other] = back
+                    exit_cell = cells[other]
+                    acts[robot] = next(a for a in _MOVES if nbrs[cells[robot], a] == exit_cell)
+                    break

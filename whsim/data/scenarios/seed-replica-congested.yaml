@@ -3,8 +3,9 @@
 # The grid, fleet size, horizon and class cells of seed-replica.yaml, with a
 # tighter setting: the entrance holds one robot at a time, idle robots go back
 # to the entrance (so they queue there), orders come faster and almost all of
-# them hit the 3 cells of class A. The dispatcher chains orders. This is the
-# replica's stress test, not a setting from the seed.
+# them hit the 3 cells of class A. The dispatcher chains orders and the
+# navigator does not make idle robots give way. This is the replica's stress
+# test, not a setting from the seed.
 #
 # A day: orders arrive at storage cells; a robot is dispatched to an order,
 # picks it up, carries it to an entrance and drops it off. Reports count, per
@@ -56,3 +57,8 @@ dispatch:
     chaining: true         # the dispatcher's chaining option (see `whsim policies`)
 navigation:
   policy: shortest-path
+  params:
+    # Robots wait in line instead of idle robots stepping aside: blocked robots
+    # stall (and side-step after `patience`), which is where the swap pays off.
+    # With give_way: true the stalls, and most of the swap's gain, disappear.
+    give_way: false
