@@ -39,6 +39,7 @@ __all__ = [
     "make_dispatcher",
     "make_navigator",
     "parse_policy_spec",
+    "policy_params",
 ]
 
 DEFAULT_NAVIGATOR = "shortest-path"
@@ -220,12 +221,7 @@ def _build(kind: str, spec: str | PolicySpec) -> Any:
     if isinstance(spec, str):
         spec = parse_policy_spec(spec)
     cls = _load(kind, spec.name)
-    sig = inspect.signature(cls)
-    accepted = {
-        k: p.default
-        for k, p in sig.parameters.items()
-        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
-    }
+    accepted = policy_params(kind, spec.name)
     kwargs = {}
     for key, value in spec.params.items():
         if key not in accepted:
@@ -237,6 +233,16 @@ def _build(kind: str, spec: str | PolicySpec) -> Any:
         default = accepted[key]
         kwargs[key] = _coerce(spec.name, key, value, None if default is inspect._empty else default)
     return cls(**kwargs)
+
+
+def policy_params(kind: str, name: str) -> dict[str, Any]:
+    """The parameters a policy accepts, with their defaults (``kind``: dispatcher|navigator)."""
+    sig = inspect.signature(_load(kind, name))
+    return {
+        k: p.default
+        for k, p in sig.parameters.items()
+        if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)
+    }
 
 
 def make_dispatcher(spec: str | PolicySpec) -> Dispatcher:

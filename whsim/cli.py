@@ -169,12 +169,12 @@ def run(
     force: ForceOpt = False,
 ) -> None:
     """Simulate days of a scenario under one policy and write its report."""
-    from whsim.engine import policy_label, resolve_policies
+    from whsim.engine import policy_label, resolve_policies, scenario_navigator
     from whsim.report.terminal import print_run
 
     scn = _load(scenario, seed, horizon, days)
     d_spec, n_spec = resolve_policies(scn, policy, navigator)
-    label = policy_label(d_spec, n_spec)
+    label = policy_label(d_spec, n_spec, scenario_navigator(scn))
     from whsim.report.compare import run_folder_name
 
     target = out_dir or Path("reports") / "runs" / scn.name / run_folder_name(label)

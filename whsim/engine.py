@@ -46,6 +46,7 @@ from policies.base import (
     make_dispatcher,
     make_navigator,
     parse_policy_spec,
+    policy_params,
 )
 from whsim.demand import Arrivals, assign_class_cells, draw_arrivals
 from whsim.layout import Layout
@@ -326,26 +327,46 @@ def resolve_policies(
     """The dispatcher and navigator specs for a run.
 
     A spec given here (``NAME`` or ``NAME:k=v;...``) replaces the scenario's
-    policy; when it names the scenario's own policy, the scenario's
-    ``params`` apply and the spec's pairs override them.
+    policy. The scenario's ``params`` still apply where the given policy
+    accepts them (so ``chaining: true`` in a scenario holds for ``asnas`` and
+    ``asnas-swap`` alike, keeping comparisons fair); the spec's own pairs
+    override them.
     """
     out = []
-    for given, section in ((dispatcher, scenario.dispatch), (navigator, scenario.navigation)):
+    for kind, given, section in (
+        ("dispatcher", dispatcher, scenario.dispatch),
+        ("navigator", navigator, scenario.navigation),
+    ):
         if given is None:
             out.append(parse_policy_spec(section.policy, section.params))
+            continue
+        name = given.partition(":")[0].strip()
+        if name == section.policy:
+            base = dict(section.params)
         else:
-            name = given.partition(":")[0].strip()
-            base = section.params if name == section.policy else None
-            out.append(parse_policy_spec(given, base))
+            accepted = policy_params(kind, name)
+            base = {k: v for k, v in section.params.items() if k in accepted}
+        out.append(parse_policy_spec(given, base))
     return out[0], out[1]
 
 
-def policy_label(dispatcher: PolicySpec, navigator: PolicySpec) -> str:
-    """The run's label: the dispatcher spec, plus ``+navigator`` when not the default."""
+def policy_label(
+    dispatcher: PolicySpec, navigator: PolicySpec, default_navigator: str = DEFAULT_NAVIGATOR
+) -> str:
+    """The run's label: the dispatcher spec, plus ``+navigator`` when not the default.
+
+    ``default_navigator`` is the scenario's own navigation spec: a run that
+    keeps it is labelled by its dispatcher alone.
+    """
     label = str(dispatcher)
-    if str(navigator) != DEFAULT_NAVIGATOR:
+    if str(navigator) not in (DEFAULT_NAVIGATOR, default_navigator):
         label += f"+{navigator}"
     return label
+
+
+def scenario_navigator(scenario: Scenario) -> str:
+    """The scenario's own navigator spec (``navigation`` with its params)."""
+    return str(parse_policy_spec(scenario.navigation.policy, scenario.navigation.params))
 
 
 def simulate_day(
@@ -403,7 +424,7 @@ def simulate(
     make_navigator(n_spec)
     run = RunResult(
         scenario=scenario,
-        label=policy_label(d_spec, n_spec),
+        label=policy_label(d_spec, n_spec, scenario_navigator(scenario)),
         dispatcher=str(d_spec),
         navigator=str(n_spec),
         complete=False,

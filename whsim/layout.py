@@ -153,6 +153,15 @@ class Layout:
             table[:, moves < 0] = UNREACHABLE
             self._move_table = table
             self._move_table.flags.writeable = False
+        self._next_action: np.ndarray | None = None
+        if self._all_pairs is not None:
+            # First move (action order) down the distance field, STAY at the
+            # goal or where the goal cannot be reached.
+            na = np.zeros((self.n_cells, self.n_cells), dtype=np.int8)
+            for goal in range(self.n_cells):
+                na[goal] = self._first_moves(np.full(self.n_cells, goal), np.arange(self.n_cells))
+            self._next_action = na
+            self._next_action.flags.writeable = False
 
         # Rows in ascending cell id, so argmin's first-minimum rule picks the
         # lowest entrance id on ties whatever order the entrances were listed in.
@@ -293,6 +302,24 @@ class Layout:
         if self._move_table is not None:
             return self._move_table[goals, cells]
         return self.distances_to(goals, self.neighbors[cells, 1:])
+
+    def _first_moves(self, goals: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        dist = self.move_distances(goals, cells)
+        best = np.argmin(dist, axis=1)
+        here = self.distances_to(goals, cells[:, None])[:, 0]
+        ok = dist[np.arange(len(cells)), best] < np.minimum(here, UNREACHABLE)
+        return np.where(ok, best + 1, 0)
+
+    def next_action(self, goals: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """The first shortest-path move from ``cells[i]`` toward ``goals[i]``.
+
+        Ties go to the first action in the order UP, DOWN, LEFT, RIGHT; STAY
+        at the goal or when no path exists. A table lookup on floors of up
+        to :data:`ALL_PAIRS_MAX_CELLS` cells.
+        """
+        if self._next_action is not None:
+            return self._next_action[goals, cells]
+        return self._first_moves(np.asarray(goals), np.asarray(cells))
 
     def distance(self, a: Cell, b: Cell) -> int:
         """BFS distance between two cells over the static layout."""

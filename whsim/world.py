@@ -32,7 +32,7 @@ order id; policies get a :class:`WorldView` of read-only arrays.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -55,8 +55,7 @@ class OrderStatus(enum.IntEnum):
     LOST = 3
 
 
-@dataclass(frozen=True)
-class StepOutcome:
+class StepOutcome(NamedTuple):
     """What one tick did, per robot (boolean arrays of length ``robots``).
 
     Attributes:
@@ -293,19 +292,19 @@ class World:
         loaded = self._robot_load != NO_ORDER
         assigned = (self._robot_order != NO_ORDER) & ~loaded
         goal[assigned] = self._order_cell[self._robot_order[assigned]]
-        any_loaded = loaded.any()
+        any_loaded = np.count_nonzero(loaded)
         if any_loaded:
             goal[loaded] = layout.nearest_entrance[cell[loaded]]
         if not (any_loaded or idle_return):
             return goal
         idle = ~loaded & ~assigned
-        if not idle.any():
+        if not np.count_nonzero(idle):
             return goal
         spare = self._cell_capacity - self._occupancy
         if any_loaded:
             spare = spare - np.bincount(goal[loaded], minlength=layout.n_cells)
             short = idle & layout.is_entrance[cell] & (spare[cell] < 0)
-            if short.any():
+            if np.count_nonzero(short):
                 self._vacate(np.flatnonzero(short), spare, goal)
         if idle_return:
             away = np.flatnonzero(idle & ~layout.is_entrance[cell])
@@ -342,12 +341,12 @@ class World:
         and (with ``idle_return``) every idle robot is parked or cannot park.
         The engine skips ahead while this is False.
         """
-        if self._n_waiting or np.any(self._robot_load != NO_ORDER):
+        if self._n_waiting or np.count_nonzero(self._robot_load != NO_ORDER):
             return True
-        if np.any(self._robot_order != NO_ORDER):
+        if np.count_nonzero(self._robot_order != NO_ORDER):
             return True
         if idle_return:
-            return bool(np.any(self.goals(True) != self._robot_cell))
+            return bool(np.count_nonzero(self.goals(True) != self._robot_cell))
         return False
 
     # ------------------------------------------------------------------ tick
@@ -365,7 +364,7 @@ class World:
         moved = final != cur
         blocked = asked & ~moved
 
-        if moved.any():
+        if np.count_nonzero(moved):
             self._occupancy[:] = np.bincount(final, minlength=self.layout.n_cells)
             self._visits_flat[self._visit_base + final] += moved
             cur[:] = final
@@ -385,7 +384,7 @@ class World:
 
         # Drop-offs: a loaded robot on any entrance fulfils its order.
         dropped = loaded & self.layout.is_entrance[cur]
-        if dropped.any():
+        if np.count_nonzero(dropped):
             oids = load[dropped]
             self._order_status[oids] = OrderStatus.FULFILLED
             self._order_dropoff[oids] = time
@@ -396,9 +395,9 @@ class World:
         # Pickups: an empty robot standing on its assigned order's cell. A
         # robot that just dropped off is on an entrance, where no order waits.
         picked = ~loaded & (order != NO_ORDER)
-        if picked.any():
+        if np.count_nonzero(picked):
             picked &= self._order_cell[np.maximum(order, 0)] == cur
-            if picked.any():
+            if np.count_nonzero(picked):
                 oids = order[picked]
                 self._order_status[oids] = OrderStatus.CARRIED
                 self._order_pickup[oids] = time
@@ -414,12 +413,12 @@ class World:
         """Final cell of each robot after conflict resolution (lower id first)."""
         tgt = np.where((want < 0) | self._human_at[want], cur, want)
         moving = tgt != cur
-        if not moving.any():
+        if not np.count_nonzero(moving):
             return cur.copy()
         if self.n_robots == 1:
             return tgt
         cap = self._cell_capacity
-        if not self._occupancy[tgt[moving]].any():
+        if not np.count_nonzero(self._occupancy[tgt[moving]]):
             # Every mover heads for an empty cell: no head-on swap and no
             # robot keeping its cell is in the way; only movers can collide.
             occ = np.bincount(tgt, minlength=self.layout.n_cells)
@@ -429,7 +428,7 @@ class World:
             # Head-on: i goes to j's cell while j goes to i's. Neither moves.
             swap = (tgt[:, None] == cur[None, :]) & (cur[:, None] == tgt[None, :])
             swap &= moving[:, None] & moving[None, :]
-            if swap.any():
+            if np.count_nonzero(swap):
                 moving &= ~swap.any(axis=1)
         ids = self._robot_ids
         r = self.n_robots

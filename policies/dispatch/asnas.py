@@ -62,7 +62,7 @@ def assignment_costs(view: WorldView, orders: np.ndarray, chaining: bool) -> np.
     cost = layout.pairwise(cells, view.order_cell[orders])
     cost = cost.astype(np.int64)
     loaded = view.robot_load != NO_ORDER
-    if loaded.any():
+    if np.count_nonzero(loaded):
         if chaining:
             via = layout.nearest_entrance[cells[loaded]]
             cost[loaded] = layout.entrance_distance[cells[loaded]][:, None] + layout.pairwise(
@@ -83,7 +83,7 @@ def greedy_assign(cost: np.ndarray) -> np.ndarray:
     out = np.full(n_robots, -1, dtype=np.int64)
     free = np.ones(n, dtype=bool)
     for i in range(n_robots):
-        if not free.any():
+        if not np.count_nonzero(free):
             break
         row = np.where(free, cost[i], UNREACHABLE)
         j = int(np.argmin(row))
@@ -181,7 +181,7 @@ class Asnas:
 
     def assign(self, view: WorldView) -> np.ndarray:
         """Recompute the whole assignment from the current state."""
-        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
+        out = np.full_like(view.robot_order, NO_ORDER)
         orders = view.waiting_orders()
         if len(orders) == 0:
             return out

@@ -51,22 +51,31 @@ class ShortestPath:
         cells = view.robot_cell
         acts = np.zeros(view.n_robots, dtype=np.int64)
         active = goals != cells
-        if not active.any():
+        if not np.count_nonzero(active):
             return acts
         layout = view.layout
-        full = (view.occupancy >= view.cell_capacity) | view.human_at
         idx = active.nonzero()[0]
         here = cells[idx]
-        nb = layout.neighbors[here, 1:]
-        dist = layout.move_distances(goals[idx], here)
-        # Lexicographic key: distance, then "cell taken now", then action order.
-        key = dist.astype(np.int64) * 16 + full[nb] * 8 + _TIE_BREAK
-        best = np.argmin(key, axis=1)
-        ok = dist[np.arange(len(idx)), best] < UNREACHABLE
-        acts[idx[ok]] = best[ok] + 1
-
-        if view.n_robots > 1:
-            self._head_on(view, goals, cells, acts, full)
+        first = layout.next_action(goals[idx], here)
+        acts[idx] = first
+        nxt = layout.neighbors[here, first]
+        taken = (view.occupancy[nxt] >= view.cell_capacity[nxt]) | view.human_at[nxt]
+        crowded = np.count_nonzero(taken) > 0
+        if crowded:
+            # Some first choices are taken right now: prefer an equally short
+            # free move (then the action order), else keep the first choice.
+            full = (view.occupancy >= view.cell_capacity) | view.human_at
+            sub = idx[taken]
+            nb = layout.neighbors[cells[sub], 1:]
+            dist = layout.move_distances(goals[sub], cells[sub])
+            key = dist.astype(np.int64) * 16 + full[nb] * 8 + _TIE_BREAK
+            best = np.argmin(key, axis=1)
+            ok = dist[np.arange(len(sub)), best] < UNREACHABLE
+            acts[sub[ok]] = best[ok] + 1
+            if view.n_robots > 1:
+                self._head_on(view, goals, cells, acts, full)
+        if view.n_robots > 1 and np.count_nonzero(view.blocked_streak):
+            full = (view.occupancy >= view.cell_capacity) | view.human_at
             if view.blocked_streak.max() >= view.patience:
                 stuck = idx[view.blocked_streak[idx] >= view.patience]
                 for robot in stuck.tolist():
@@ -86,11 +95,9 @@ class ShortestPath:
         nbrs = view.layout.neighbors
         tgt = nbrs[cells, acts]
         moving = acts != _STAY
-        if not view.occupancy[tgt[moving]].any():
-            return  # nobody heads for a robot's cell: no head-on pair
         pair = (tgt[:, None] == cells[None, :]) & (cells[:, None] == tgt[None, :])
         pair &= moving[:, None] & moving[None, :]
-        if not pair.any():
+        if not np.count_nonzero(pair):
             return
         is_ent = view.layout.is_entrance
         for i, j in zip(*np.nonzero(np.triu(pair, 1)), strict=True):
@@ -102,8 +109,14 @@ class ShortestPath:
                     acts[a] = _STAY
                     break
             else:
-                for a, b in ((j, i), (i, j)):  # the higher id steps aside first
-                    step = self._step_aside(view, goals[a], cells[a], cells[b], tgt, full)
+                # The higher id steps aside first, and to a cell off the other's
+                # way forward if either robot has one: backing up along the
+                # other's path only moves the meeting one cell on (a livelock
+                # in a corridor with a side pocket). Backing up is the fallback.
+                tries = [(a, b, off) for off in (True, False) for a, b in ((j, i), (i, j))]
+                for a, b, off in tries:
+                    clear_of = int(goals[b]) if off else -1
+                    step = self._step_aside(view, goals[a], cells[a], cells[b], tgt, full, clear_of)
                     if step != _STAY:
                         acts[a] = step
                         break
@@ -113,13 +126,25 @@ class ShortestPath:
 
     @staticmethod
     def _step_aside(
-        view: WorldView, goal: int, cell: int, other: int, tgt: np.ndarray, full: np.ndarray
+        view: WorldView,
+        goal: int,
+        cell: int,
+        other: int,
+        tgt: np.ndarray,
+        full: np.ndarray,
+        clear_of: int = -1,
     ) -> int:
-        nb = view.layout.neighbors[cell]
+        # clear_of >= 0: only cells no nearer to that goal than ``cell`` is, i.e.
+        # not the next cell of the robot that moves into ``cell`` toward it.
+        layout = view.layout
+        nb = layout.neighbors[cell]
+        limit = layout.distance(cell, clear_of) if clear_of >= 0 else 0
         best, best_d = _STAY, UNREACHABLE + 1
         for a in _MOVES:
             c = nb[a]
             if c < 0 or c == other or full[c] or np.any(tgt == c):
+                continue
+            if clear_of >= 0 and layout.distance(c, clear_of) < limit:
                 continue
             d = view.layout.distance(c, goal)
             if d < best_d:
@@ -140,10 +165,10 @@ class ShortestPath:
         active: np.ndarray,
         full: np.ndarray,
     ) -> None:
-        if not view.blocked_streak.any():
+        if not np.count_nonzero(view.blocked_streak):
             return
         waiting = active & (view.blocked_streak > 0) & (acts != _STAY)
-        if not waiting.any():
+        if not np.count_nonzero(waiting):
             return
         layout = view.layout
         nbrs = layout.neighbors

@@ -1,0 +1,147 @@
+"""ShortestPath navigator: descent on the distance field, head-on, give-way, patience."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from policies.navigation.shortest_path import ShortestPath
+from whsim.layout import Action, Layout
+from whsim.world import NO_ORDER, World
+
+
+def navigator(w: World, seed: int = 0, **kw) -> ShortestPath:
+    nav = ShortestPath(**kw)
+    nav.reset(w.view, np.random.default_rng(seed), None)  # type: ignore[arg-type]
+    return nav
+
+
+def drive(w: World, nav: ShortestPath, goals, ticks: int) -> int:
+    """Step toward fixed goals; the number of ticks until all are there (or -1)."""
+    goals = np.asarray(goals)
+    for t in range(1, ticks + 1):
+        w.step(nav.moves(w.view, goals), float(t))
+        w.check_invariants()
+        if np.array_equal(w.view.robot_cell, goals):
+            return t
+    return -1
+
+
+def test_single_robot_descends_the_field_on_an_open_grid():
+    lay = Layout(np.ones((4, 5), dtype=bool), [(0, 0)])
+    for start in range(lay.n_cells):
+        for goal in range(lay.n_cells):
+            w = World(lay, [start])
+            nav = navigator(w)
+            d = lay.distance(start, goal)
+            for _ in range(d):
+                before = lay.distance(int(w.view.robot_cell[0]), goal)
+                w.step(nav.moves(w.view, np.array([goal])), 1.0)
+                assert lay.distance(int(w.view.robot_cell[0]), goal) == before - 1
+            assert w.view.robot_cell[0] == goal
+            assert nav.moves(w.view, np.array([goal])).tolist() == [Action.STAY]
+
+
+def test_equal_moves_prefer_a_free_cell_then_action_order():
+    lay = Layout.from_ascii("E.\n..")  # 0 1 / 2 3
+    w = World(lay, [0])
+    assert navigator(w).moves(w.view, np.array([3])).tolist() == [Action.DOWN]
+    w = World(lay, [0, 2])  # robot 1 stands below: go right instead
+    acts = navigator(w).moves(w.view, np.array([3, 2]))
+    assert acts.tolist() == [Action.RIGHT, Action.STAY]
+    w = World(lay, [0], human_cells=[2])
+    assert navigator(w).moves(w.view, np.array([3])).tolist() == [Action.RIGHT]
+
+
+def test_unreachable_goal_means_stay():
+    lay = Layout.from_ascii("E.#.")
+    w = World(lay, [1])
+    assert navigator(w).moves(w.view, np.array([2])).tolist() == [Action.STAY]
+
+
+@pytest.mark.parametrize("pocket", [1, 2, 3])
+@pytest.mark.parametrize("flip", [False, True])
+def test_head_on_in_a_corridor_with_a_side_pocket_resolves(pocket, flip):
+    top = ["#"] * 5
+    top[pocket] = "."
+    lay = Layout.from_ascii("".join(top) + "\nE....")
+    left, right = lay.cell_at(1, 0), lay.cell_at(1, 4)
+    starts, goals = [left, right], [right, left]
+    if flip:
+        starts, goals = starts[::-1], goals[::-1]
+    w = World(lay, starts)
+    ticks = drive(w, navigator(w), goals, 30)
+    assert 0 < ticks <= 8  # 4 moves each plus the detour through the pocket
+    assert w.stalls.tolist() == [0, 0]
+
+
+def test_head_on_in_open_floor_costs_one_side_step():
+    lay = Layout(np.ones((3, 6), dtype=bool), [(0, 0)])
+    a, b = lay.cell_at(1, 0), lay.cell_at(1, 5)
+    w = World(lay, [a, b])
+    ticks = drive(w, navigator(w), [b, a], 20)
+    assert 0 < ticks <= 7
+    assert w.blocked_steps.sum() <= 1
+
+
+def test_robot_on_an_entrance_with_room_waits_for_the_one_coming_in():
+    # E . . .  robot 0 leaves the entrance for cell 3; robot 1 brings an order in.
+    lay = Layout.from_ascii("E...")
+    w = World(lay, [0, 1])
+    w.add_order(1, 0, 0.0)
+    w.assign(np.array([NO_ORDER, 0]))
+    w.step(np.array([Action.STAY, Action.STAY]), 1.0)  # robot 1 picks up
+    nav = navigator(w)
+    goals = np.array([3, 0])
+    acts = nav.moves(w.view, goals)
+    assert acts.tolist() == [Action.STAY, Action.LEFT]
+    out = w.step(acts, 2.0)
+    assert out.dropped.tolist() == [False, True]
+    assert drive(w, nav, [3, 0], 5) == 3
+
+
+@pytest.mark.parametrize(
+    "grid",
+    [
+        # The seed floor's dead-end entrance: one way in and out.
+        "####E#####\n..........\n..........",
+        # An entrance with two free neighbours.
+        "E...\n....\n....",
+    ],
+)
+def test_give_way_idle_robot_leaves_a_capacity_one_entrance(grid):
+    lay = Layout.from_ascii(grid)
+    entrance = int(lay.entrances[0])
+    order_cell = lay.cell_at(2, 1 if grid.startswith("E") else 4)
+    w = World(lay, [entrance, order_cell], entrance_capacity=1)
+    w.add_order(order_cell, 0, 0.0)
+    w.assign(np.array([NO_ORDER, 0]))
+    nav = navigator(w)
+    dropped_at = -1
+    for t in range(1, 15):
+        w.step(nav.moves(w.view, w.goals(idle_return=True)), float(t))
+        w.check_invariants()
+        assert w.view.occupancy[entrance] <= 1
+        if w.fulfilled[1]:
+            dropped_at = t
+            break
+    assert 0 < dropped_at <= 6
+    assert w.view.robot_cell[1] == entrance
+    assert w.view.robot_cell[0] != entrance
+    assert w.fulfilled.tolist() == [0, 1]
+
+
+def test_patience_side_step_gets_round_a_standing_human():
+    # Robot at (1,1) heading for (1,3); a human stands at (1,2) and never moves.
+    lay = Layout(np.ones((3, 5), dtype=bool), [(0, 0)])
+    w = World(lay, [lay.cell_at(1, 1)], patience=3, human_cells=[lay.cell_at(1, 2)])
+    nav = navigator(w)
+    goal = np.array([lay.cell_at(1, 3)])
+    for t in range(1, 4):  # blocked for `patience` steps straight into the human
+        assert nav.moves(w.view, goal).tolist() == [Action.RIGHT]
+        w.step(nav.moves(w.view, goal), float(t))
+    assert w.view.blocked_streak.tolist() == [3] and w.stalls.tolist() == [1]
+    side = nav.moves(w.view, goal)
+    assert side.tolist()[0] in (Action.UP, Action.DOWN, Action.LEFT)
+    w.step(side, 4.0)
+    assert drive(w, nav, goal, 6) > 0
