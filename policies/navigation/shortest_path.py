@@ -41,10 +41,12 @@ class ShortestPath:
     def __init__(self, give_way: bool = True) -> None:
         self.give_way = give_way
         self._rng = np.random.default_rng(0)
+        self._backed: dict[int, int] = {}
 
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
         """Take the day's policy stream (used only for side-steps after patience)."""
         self._rng = rng
+        self._backed = {}
 
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals``."""
@@ -74,13 +76,14 @@ class ShortestPath:
             acts[sub[ok]] = best[ok] + 1
             if view.n_robots > 1:
                 self._head_on(view, goals, cells, acts, full)
-        if view.n_robots > 1 and np.count_nonzero(view.blocked_streak):
+        # Patience applies to a lone robot too: a standing human blocks it.
+        if np.count_nonzero(view.blocked_streak):
             full = (view.occupancy >= view.cell_capacity) | view.human_at
             if view.blocked_streak.max() >= view.patience:
                 stuck = idx[view.blocked_streak[idx] >= view.patience]
                 for robot in stuck.tolist():
                     acts[robot] = self._random_side_step(layout.neighbors[cells[robot]], full)
-            if self.give_way:
+            if self.give_way and view.n_robots > 1:
                 self._give_way(view, cells, acts, active, full)
         return acts
 
@@ -97,6 +100,8 @@ class ShortestPath:
         moving = acts != _STAY
         pair = (tgt[:, None] == cells[None, :]) & (cells[:, None] == tgt[None, :])
         pair &= moving[:, None] & moving[None, :]
+        # Who backed up for whom last tick (see below); kept one tick only.
+        backed, self._backed = self._backed, {}
         if not np.count_nonzero(pair):
             return
         is_ent = view.layout.is_entrance
@@ -112,13 +117,18 @@ class ShortestPath:
                 # The higher id steps aside first, and to a cell off the other's
                 # way forward if either robot has one: backing up along the
                 # other's path only moves the meeting one cell on (a livelock
-                # in a corridor with a side pocket). Backing up is the fallback.
-                tries = [(a, b, off) for off in (True, False) for a, b in ((j, i), (i, j))]
+                # in a corridor with a side pocket). Backing up is the fallback,
+                # and a robot that backed up last tick for the same robot keeps
+                # backing up: swapping roles each tick is a livelock too.
+                back = ((i, j), (j, i)) if backed.get(i) == j else ((j, i), (i, j))
+                tries = [(j, i, True), (i, j, True), *((a, b, False) for a, b in back)]
                 for a, b, off in tries:
                     clear_of = int(goals[b]) if off else -1
                     step = self._step_aside(view, goals[a], cells[a], cells[b], tgt, full, clear_of)
                     if step != _STAY:
                         acts[a] = step
+                        if not off:
+                            self._backed[a] = b
                         break
                 else:
                     acts[i] = acts[j] = _STAY
