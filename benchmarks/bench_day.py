@@ -74,8 +74,10 @@ def main() -> None:
     parser.add_argument("--days", type=int, default=5, help="seed-replica days to time")
     parser.add_argument("--steps", type=int, default=600, help="ticks per fleet-scale run")
     args = parser.parse_args()
-    print(f"machine: {platform.machine()}, {platform.python_implementation()} "
-          f"{platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
     seed_replica_day(args.days)
     for robots in (2, 20, 200):
         fleet_scale(robots, args.steps)

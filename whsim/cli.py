@@ -10,7 +10,6 @@ keeps the finished days, marks the run ``incomplete`` and exits 130.
 from __future__ import annotations
 
 import json
-import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -179,9 +178,12 @@ def run(
 
     target = out_dir or Path("reports") / "runs" / scn.name / run_folder_name(label)
     _check_out_dir(target, force)
-    with _progress() as progress:
-        task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
-        result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+    try:
+        with _progress() as progress:
+            task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
+            result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, target)
     if OPTS.json:
         out.print_json(data=_run_json(result, target))
         return
@@ -206,8 +208,7 @@ def compare(
     force: ForceOpt = False,
 ) -> None:
     """Run several policies on the same days (same arrivals) and compare them."""
-    from whsim.engine import resolve_policies, simulate
-    from whsim.report.compare import write_compare
+    from whsim.engine import resolve_policies
     from whsim.report.terminal import print_compare
 
     scn = _load(scenario, seed, horizon, days)
@@ -225,6 +226,22 @@ def compare(
     target = out_dir or Path("reports") / "runs" / scn.name / "compare"
     _check_out_dir(target, force)
     runs = []
+    try:
+        _compare_days(scn, pairs, runs, target)
+    except KeyboardInterrupt as exc:
+        _interrupted(exc, target)
+    if OPTS.json:
+        out.print_json(data={"out": str(target), "runs": [_run_json(r, target) for r in runs]})
+        return
+    if not OPTS.quiet:
+        print_compare(runs, out)
+        out.print(f"Report: {target / 'compare.md'}")
+
+
+def _compare_days(scn, pairs, runs: list, target: Path) -> None:
+    from whsim.engine import simulate
+    from whsim.report.compare import write_compare
+
     with _progress() as progress:
         task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=len(pairs) * scn.days)
         try:
@@ -238,12 +255,21 @@ def compare(
                 write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
             raise
     write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
-    if OPTS.json:
-        out.print_json(data={"out": str(target), "runs": [_run_json(r, target) for r in runs]})
-        return
-    if not OPTS.quiet:
-        print_compare(runs, out)
-        out.print(f"Report: {target / 'compare.md'}")
+
+
+def _interrupted(exc: KeyboardInterrupt, target: Path) -> None:
+    """Ctrl-C: say what was kept and exit 130 (the report was already written)."""
+    if OPTS.debug:
+        raise exc
+    partial = getattr(exc, "result", None)
+    done = len(partial.days) if partial is not None else 0
+    print(
+        f"interrupted: {done} day(s) of the current run finished and kept in {target}; "
+        "the report is marked incomplete",
+        file=sys.stderr,
+        flush=True,
+    )
+    raise typer.Exit(EXIT_INTERRUPTED)
 
 
 @app.command()
@@ -338,19 +364,7 @@ def main(argv: list[str] | None = None) -> None:
         exc.show()
         sys.exit(EXIT_BAD_INPUT)
     except click.exceptions.Abort:
-        err.print("interrupted", markup=False)
-        sys.exit(EXIT_INTERRUPTED)
-    except KeyboardInterrupt as exc:
-        if OPTS.debug:
-            raise
-        partial = getattr(exc, "result", None)
-        done = len(partial.days) if partial is not None else 0
-        err.print(
-            f"interrupted: {done} day(s) finished and kept; the report is marked incomplete "
-            f"({shlex.join(_command_line())})",
-            markup=False,
-            highlight=False,
-        )
+        print("interrupted", file=sys.stderr, flush=True)
         sys.exit(EXIT_INTERRUPTED)
 
 

@@ -138,12 +138,21 @@ class DayResult:
             "blocked_steps": int(self.blocked_steps.sum()),
             "stalls": int(self.stalls.sum()),
             "ticks": self.ticks,
+        }
+        row.update(self.extra)
+        return row
+
+    def timing(self) -> dict[str, Any]:
+        """Wall-clock figures of the day (machine-dependent, so not in the summary)."""
+        return {
+            "day": self.day,
+            "ticks": self.ticks,
+            "wall_seconds": self.wall_seconds,
+            "decision_seconds": self.decision_seconds,
             "decision_ms_per_tick": (
                 1000.0 * self.decision_seconds / self.ticks if self.ticks else 0.0
             ),
         }
-        row.update(self.extra)
-        return row
 
 
 @dataclass
@@ -179,6 +188,10 @@ class RunResult:
         if df.empty:
             df = pd.DataFrame(columns=SUMMARY_COLUMNS)
         return df
+
+    def timings(self) -> pd.DataFrame:
+        """One row per day of wall-clock figures (``timings.csv``; not reproducible)."""
+        return pd.DataFrame([d.timing() for d in self.days])
 
     def per_robot(self, what: str) -> pd.DataFrame:
         """A ``days x robots`` frame of a per-robot counter (e.g. ``"distance"``).

@@ -139,6 +139,7 @@ class World:
 
         humans = np.asarray([] if human_cells is None else human_cells, dtype=np.int64)
         self._human_cell = humans.copy()
+        self._n_humans = len(humans)
         self._human_at = np.zeros(n, dtype=bool)
         if len(humans):
             if len(np.unique(humans)) != len(humans):
@@ -173,6 +174,8 @@ class World:
         self.lost = 0
 
         self._robot_ids = np.arange(r, dtype=np.int64)
+        self._no_robot = np.zeros(r, dtype=bool)
+        self._no_robot.flags.writeable = False
         # A human_at lookup with index -1 (a move off the grid) reads False.
         self._human_at = np.concatenate([self._human_at, [False]])
         self._view = WorldView(self)
@@ -260,7 +263,7 @@ class World:
         a = np.asarray(assignment, dtype=np.int64)
         if a.shape != (self.n_robots,):
             raise ValueError(f"assignment must have one entry per robot ({self.n_robots})")
-        if (a == self._robot_order).all():
+        if not np.count_nonzero(a != self._robot_order):
             return  # unchanged (the usual case): nothing to check
         given = a[a != NO_ORDER]
         if len(given):
@@ -376,11 +379,16 @@ class World:
         self.idle_steps += ~loaded & (order == NO_ORDER)
 
         streak = self._blocked_streak
-        streak += 1
-        streak *= blocked
-        stalled = streak == self.patience
-        self.blocked_steps += blocked
-        self.stalls += stalled
+        if np.count_nonzero(blocked):
+            streak += 1
+            streak *= blocked
+            stalled = streak == self.patience
+            self.blocked_steps += blocked
+            self.stalls += stalled
+        else:
+            # The usual tick: nobody blocked, every streak ends.
+            streak[:] = 0
+            stalled = self._no_robot
 
         # Drop-offs: a loaded robot on any entrance fulfils its order.
         dropped = loaded & self.layout.is_entrance[cur]
@@ -411,7 +419,10 @@ class World:
 
     def _resolve(self, cur: np.ndarray, want: np.ndarray) -> np.ndarray:
         """Final cell of each robot after conflict resolution (lower id first)."""
-        tgt = np.where((want < 0) | self._human_at[want], cur, want)
+        barred = want < 0
+        if self._n_humans:
+            barred |= self._human_at[want]
+        tgt = np.where(barred, cur, want)
         moving = tgt != cur
         if not np.count_nonzero(moving):
             return cur.copy()
@@ -422,7 +433,7 @@ class World:
             # Every mover heads for an empty cell: no head-on swap and no
             # robot keeping its cell is in the way; only movers can collide.
             occ = np.bincount(tgt, minlength=self.layout.n_cells)
-            if (occ[tgt] <= cap[tgt]).all():
+            if not np.count_nonzero(occ[tgt] > cap[tgt]):
                 return tgt
         else:
             # Head-on: i goes to j's cell while j goes to i's. Neither moves.

@@ -181,8 +181,8 @@ class Asnas:
 
     def assign(self, view: WorldView) -> np.ndarray:
         """Recompute the whole assignment from the current state."""
-        out = np.full_like(view.robot_order, NO_ORDER)
         orders = view.waiting_orders()
+        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
         if len(orders) == 0:
             return out
         columns = asnas_columns(assignment_costs(view, orders, self.chaining), self.swap)

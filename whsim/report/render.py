@@ -70,7 +70,12 @@ __all__ = [
 LIBRARIES = ("numpy", "pandas", "simpy", "scipy", "matplotlib", "ortools", "torch")
 """Distributions whose versions ``run.json`` records when they are installed."""
 
-SUMMARY_FORMATS = {"utilisation": "%.3f", "decision_ms_per_tick": "%.3f"}
+SUMMARY_FORMATS = {
+    "utilisation": "%.3f",
+    "decision_ms_per_tick": "%.3f",
+    "wall_seconds": "%.3f",
+    "decision_seconds": "%.3f",
+}
 """Float formats of summary columns in the reports (others use ``%.2f``)."""
 
 _PLOT_FILE = re.compile(r"^(cumulative_orders|per_robot|day_\d+_summary)\.png$")
@@ -126,6 +131,8 @@ def write_run(
     atomic_write_csv(out_dir / "orders.csv", fulfilled, **seed_csv)
     atomic_write_csv(out_dir / "summary.csv", summary, index=False)
     atomic_write_csv(out_dir / "orders_log.csv", run.orders_log(), index=False)
+    # Wall-clock figures stay out of the tables above, which replay byte for byte.
+    atomic_write_csv(out_dir / "timings.csv", run.timings(), index=False)
 
     figures = _draw_figures(run, layout) if plots else []
     keep = {name for name, _, _ in figures}
@@ -597,6 +604,13 @@ def _report_md(
             "",
         ]
     out += ["## Summary per day", "", markdown_table(summary, formats=SUMMARY_FORMATS), ""]
+    if run.days:
+        out += [
+            "## Timing (this machine, not reproducible)",
+            "",
+            markdown_table(run.timings(), formats=SUMMARY_FORMATS),
+            "",
+        ]
     if figures:
         out += ["## Plots", ""]
         for name, caption, _ in figures:
@@ -629,6 +643,11 @@ def _report_html(
             html_table(table, float_format=SEED_FLOAT_FORMAT),
         ]
     body += ["<h2>Summary per day</h2>", html_table(summary, formats=SUMMARY_FORMATS)]
+    if run.days:
+        body += [
+            "<h2>Timing (this machine, not reproducible)</h2>",
+            html_table(run.timings(), formats=SUMMARY_FORMATS),
+        ]
     if figures:
         body.append("<h2>Plots</h2>")
         body += [html_figure(png, caption) for _, caption, png in figures]
