@@ -125,8 +125,12 @@ def test_unreachable_cells():
     lay = Layout.from_ascii("E.#.")
     assert lay.distance_field(0).tolist() == [0, 1, UNREACHABLE]
     assert lay.entrance_distance[2] == UNREACHABLE
+    assert lay.next_action(np.array([2, 1]), np.array([0, 0])).tolist() == [
+        Action.STAY,
+        Action.RIGHT,
+    ]
     # Still addable: two unreachable legs do not overflow int32.
-    assert 2 * UNREACHABLE < np.iinfo(np.int32).max
+    assert np.iinfo(np.int32).max > 2 * UNREACHABLE
 
 
 def test_nearest_entrance_ties_go_to_lowest_id_whatever_the_listing_order():
@@ -198,6 +202,7 @@ def test_moving_ai_errors(tmp_path):
 
 # --------------------------------------- query paths agree with the fields
 def check_queries_agree(lay: Layout, rng: np.random.Generator, n: int) -> None:
+    """pairwise, distances_to, move_distances and next_action against distance_field."""
     src = rng.integers(0, lay.n_cells, size=n)
     dst = rng.integers(0, lay.n_cells, size=n // 2 + 1)
     pw = lay.pairwise(src, dst)
@@ -219,6 +224,21 @@ def check_queries_agree(lay: Layout, rng: np.random.Generator, n: int) -> None:
         field = lay.distance_field(int(targets[i]))
         want = [UNREACHABLE if c < 0 else int(field[c]) for c in lay.neighbors[src[i], 1:]]
         assert md[i].tolist() == want
+
+    # The first move down the field: lowest action on ties, STAY at the goal
+    # or where no path leads there.
+    targets[0] = src[0]  # one query at its goal
+    na = lay.next_action(targets, src)
+    for i in range(n):
+        field = lay.distance_field(int(targets[i]))
+        d = field[src[i]]
+        down = [
+            a
+            for a in (Action.UP, Action.DOWN, Action.LEFT, Action.RIGHT)
+            if lay.neighbors[src[i], a] >= 0 and field[lay.neighbors[src[i], a]] == d - 1
+        ]
+        want = down[0] if 0 < d < UNREACHABLE else Action.STAY
+        assert na[i] == want
 
 
 def test_queries_small_layout_all_pairs_and_move_table(seed_layout):

@@ -59,13 +59,23 @@ def test_unreachable_goal_means_stay():
     assert navigator(w).moves(w.view, np.array([2])).tolist() == [Action.STAY]
 
 
-@pytest.mark.parametrize("pocket", [1, 2, 3])
-@pytest.mark.parametrize("flip", [False, True])
-def test_head_on_in_a_corridor_with_a_side_pocket_resolves(pocket, flip):
+def corridor_with_pocket(pocket: int, vertical: bool) -> Layout:
+    """A 5-cell corridor, entrance at one end, one side pocket at ``pocket``."""
     top = ["#"] * 5
     top[pocket] = "."
-    lay = Layout.from_ascii("".join(top) + "\nE....")
-    left, right = lay.cell_at(1, 0), lay.cell_at(1, 4)
+    rows = ["".join(top), "E...."]
+    if vertical:  # the same floor turned on its side: the pocket is LEFT of the corridor
+        rows = ["".join(r[c] for r in rows) for c in range(5)]
+    return Layout.from_ascii("\n".join(rows))
+
+
+@pytest.mark.parametrize("pocket", [1, 2, 3])
+@pytest.mark.parametrize("flip", [False, True])
+@pytest.mark.parametrize("vertical", [False, True])
+def test_head_on_in_a_corridor_with_a_side_pocket_resolves(pocket, flip, vertical):
+    lay = corridor_with_pocket(pocket, vertical)
+    ends = [(1, 0), (1, 4)] if not vertical else [(0, 1), (4, 1)]
+    left, right = (lay.cell_at(*rc) for rc in ends)
     starts, goals = [left, right], [right, left]
     if flip:
         starts, goals = starts[::-1], goals[::-1]
@@ -74,6 +84,11 @@ def test_head_on_in_a_corridor_with_a_side_pocket_resolves(pocket, flip):
     # 4 moves each, plus backing up to the pocket when it lies behind the robot.
     assert 0 < ticks <= 12
     assert w.stalls.tolist() == [0, 0]
+    if pocket == 2:
+        # The robots meet beside the pocket: one ducks in (2 extra moves) and
+        # nobody backs up along the corridor, whichever way the corridor runs.
+        assert ticks == 6
+        assert int(w.distance.sum()) == 4 + 4 + 2
 
 
 def test_head_on_in_open_floor_costs_one_side_step():

@@ -121,9 +121,14 @@ class WorldMachine(RuleBasedStateMachine):
         self.arrived = 0
         self.lost = 0
         self.distance = 0
+        self.streak = np.zeros(w.n_robots, dtype=np.int64)
+        self.stalls = np.zeros(w.n_robots, dtype=np.int64)
+        self.idle = np.zeros(w.n_robots, dtype=np.int64)
+        # Policies keep the view they were given: it must stay current.
+        self.view = w.view
         self.dispatchers = [Asnas(), AsnasSwap(), AsnasSwap(chaining=True)]
         self.navigator = ShortestPath()
-        self.navigator.reset(w.view, np.random.default_rng(0), None)  # type: ignore[arg-type]
+        self.navigator.reset(self.view, np.random.default_rng(0), None)  # type: ignore[arg-type]
 
     # ----------------------------------------------------------------- rules
     @rule(data=st.data())
@@ -165,6 +170,23 @@ class WorldMachine(RuleBasedStateMachine):
             raise AssertionError("an order was given to two robots")
         assert np.array_equal(self.w.view.robot_order, old)
 
+    @precondition(lambda self: self.w.n_orders > self.w.n_waiting)
+    @rule(data=st.data())
+    def assign_a_gone_order(self, data) -> None:
+        status = self.w.order_table()["status"]
+        gone = np.flatnonzero(status != OrderStatus.WAITING).tolist()
+        oid = data.draw(st.sampled_from(gone))
+        old = self.w.view.robot_order.copy()
+        bad = old.copy()
+        bad[data.draw(st.integers(0, self.w.n_robots - 1))] = oid
+        try:
+            self.w.assign(bad)
+        except ValueError:
+            pass
+        else:
+            raise AssertionError(f"order {oid} ({OrderStatus(status[oid]).name}) was assigned")
+        assert np.array_equal(self.w.view.robot_order, old)
+
     @rule(data=st.data())
     def step(self, data) -> None:
         n = self.w.n_robots
@@ -175,7 +197,7 @@ class WorldMachine(RuleBasedStateMachine):
     def policy_tick(self, data, which) -> None:
         """One engine tick with a real dispatcher and navigator."""
         idle_return = data.draw(st.booleans())
-        view = self.w.view
+        view = self.view
         self.w.assign(self.dispatchers[which].assign(view))
         self._step(self.navigator.moves(view, self.w.goals(idle_return)))
 
@@ -193,11 +215,18 @@ class WorldMachine(RuleBasedStateMachine):
             assert after[k] in (before[k], nb[before[k], dirs[k]])
 
     def _step(self, moves: np.ndarray) -> None:
-        before = self.w.view.robot_cell.copy()
+        v = self.w.view
+        before = v.robot_cell.copy()
+        idle = (v.robot_load == NO_ORDER) & (v.robot_order == NO_ORDER)
         self.time = float(np.floor(self.time) + 1)
         out = self.w.step(moves, self.time)
         check_step(self.w, before, moves, out)
         self.distance += int(out.moved.sum())
+        self.idle += idle
+        self.streak = np.where(out.blocked, self.streak + 1, 0)
+        stalled = self.streak == self.w.patience
+        assert np.array_equal(out.stalled, stalled)
+        self.stalls += stalled
 
     # ------------------------------------------------------------ invariants
     @invariant()
@@ -253,11 +282,23 @@ class WorldMachine(RuleBasedStateMachine):
     def counters_add_up(self) -> None:
         assert int(self.w.distance.sum()) == self.distance
         assert int(self.w.visits.sum()) == self.distance
+        assert np.array_equal(self.w.view.blocked_streak, self.streak)
+        assert np.array_equal(self.w.stalls, self.stalls)
+        assert np.array_equal(self.w.idle_steps, self.idle)
+
+    @invariant()
+    def a_kept_view_stays_current(self) -> None:
+        assert self.w.view is self.view
+        n = self.w.n_orders
+        t = self.w.order_table()
+        assert np.array_equal(self.view.order_cell[:n], t["cell"])
+        assert np.array_equal(self.view.order_class[:n], t["class"])
+        assert np.array_equal(self.view.order_arrival[:n], t["arrival"])
 
 
 WorldMachine.TestCase.settings = settings(
-    max_examples=60,
-    stateful_step_count=30,
+    max_examples=100,
+    stateful_step_count=40,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
