@@ -166,3 +166,22 @@ def test_patience_side_step_also_for_a_lone_robot():
     w.move_humans(np.array([int(Action.UP)]))  # the human walks off
     assert w.view.human_cell.tolist() == [lay.cell_at(0, 2)]
     assert 0 < drive(w, nav, goal, 4) <= 3
+
+
+def test_idle_robot_in_a_corridor_gives_way_into_a_roomy_entrance():
+    # "E....": robot 0 idle at cell 2, robot 1 carries an order from cell 4 to
+    # the entrance. The idle robot must step into the (unlimited) entrance
+    # rather than shuttle back and forth with the loaded robot.
+    w = World(Layout.from_ascii("E...."), [2, 4])
+    oid, _ = w.add_order(4, 0, 0.0)
+    w.assign(np.array([NO_ORDER, oid]))
+    w.step(np.array([Action.STAY, Action.STAY]), 1.0)
+    assert w.view.robot_load.tolist() == [NO_ORDER, oid]
+    nav = navigator(w)
+    for t in range(2, 30):
+        w.step(nav.moves(w.view, w.goals()), float(t))
+        w.check_invariants()
+        if w.fulfilled[1]:
+            break
+    assert w.fulfilled.tolist() == [0, 1]
+    assert t <= 8

@@ -188,16 +188,18 @@ class ShortestPath:
         if len(movers) == 0:
             return
         avoid = set(wanted.tolist()) | set(cells[active].tolist())
+        # An entrance is a refuge only while it keeps room for a drop-off.
+        roomy = (view.cell_capacity - view.occupancy) >= 2
 
         def refuge(cell: int, also_avoid: set[int]) -> int:
-            # A free, non-entrance neighbour off the blocked robots' way.
+            # A free neighbour off the blocked robots' way.
             nb = nbrs[cell]
             options = [
                 a
                 for a in _MOVES
                 if nb[a] >= 0
                 and not full[nb[a]]
-                and not layout.is_entrance[nb[a]]
+                and (roomy[nb[a]] or not layout.is_entrance[nb[a]])
                 and nb[a] not in avoid
                 and nb[a] not in also_avoid
             ]
@@ -206,11 +208,11 @@ class ShortestPath:
         waiting_robots = np.flatnonzero(waiting)
         for robot in movers.tolist():
             step = refuge(cells[robot], set())
-            if step != _STAY:
+            if step != _STAY or not layout.is_entrance[cells[robot]]:
                 acts[robot] = step
                 continue
-            # Boxed in (a robot parked at a dead-end entrance): the robot that
-            # wants in backs off and the idle one moves out into its cell.
+            # Boxed in at a dead-end entrance: the robot that wants in backs
+            # off and the parked one moves out into its cell.
             for other in waiting_robots[wanted == cells[robot]].tolist():
                 if not full[cells[other]] and nbrs[cells[other], acts[other]] != cells[robot]:
                     continue
