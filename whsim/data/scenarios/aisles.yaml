@@ -13,7 +13,7 @@ schema_version: 1
 name: aisles
 description: >-
   A 14 x 30 floor with four double shelf rows and cross aisles, three
-  entrances, eight robots and two people; 900 orders an hour.
+  entrances, eight robots and two people; 450 orders an hour.
 seed: 7
 horizon: 64800             # steps per day: 18 h at one step per second
 days: 3
@@ -46,13 +46,13 @@ fleet:
   patience: 10             # steps blocked in a row before a robot side-steps (a stall)
 
 demand:
-  orders_per_hour: 900
+  orders_per_hour: 450
   cells_from: shelf-adjacent   # only free cells beside a shelf receive orders
   reshuffle: daily
   classes:                 # shares of the shelf-side cells (largest-remainder rounding)
-    - {name: A, cells: 0.05, orders: 0.70}
-    - {name: B, cells: 0.25, orders: 0.18}
-    - {name: C, cells: 0.70, orders: 0.12}
+    - {name: A, cells: 0.10, orders: 0.50}
+    - {name: B, cells: 0.30, orders: 0.30}
+    - {name: C, cells: 0.60, orders: 0.20}
 
 humans:
   count: 2
