@@ -108,9 +108,10 @@ def pairwise_swap(cost: np.ndarray, columns: np.ndarray) -> np.ndarray:
     while True:
         d = ext[rows, a]
         cross = ext[:, a]  # cross[i, k] = cost of robot i doing robot k's order
+        # gain is symmetric with a zero diagonal, so the first maximum in
+        # row-major order is the lowest pair (i < k) among the best.
         gain = d[:, None] + d[None, :] - cross - cross.T
-        np.fill_diagonal(gain, 0)
-        best = int(np.argmax(np.triu(gain, 1)))
+        best = int(np.argmax(gain))
         i, k = divmod(best, n_robots)
         if gain[i, k] <= 0:
             break

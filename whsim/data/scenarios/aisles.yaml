@@ -1,9 +1,15 @@
 # aisles: a small warehouse with shelf rows, several entrances and people.
 #
-# Four double-depth shelf rows (`#`, two cells deep) run left to right, split
-# by three cross aisles; orders arrive only at the free cells beside a shelf.
-# Three entrances sit on the bottom lane. Two humans walk at random: moving
-# obstacles the robots must wait for or side-step (fleet.patience).
+# Three bands of shelf blocks (`#`, 8 cells wide and 2 deep) with two-lane
+# aisles between them and two-lane cross aisles, so robots can pass each
+# other; orders arrive only at the free cells beside a shelf. Three entrances
+# sit on the bottom lane. Two humans walk at random: moving obstacles the
+# robots must wait for or side-step (fleet.patience).
+#
+# Why two lanes: with one-lane aisles the shortest-path navigator gridlocks
+# under load (robots meeting head-on in a corridor with queues behind them
+# have no cell to step into). warehouse-10-20.yaml keeps the Moving AI map's
+# one-lane aisles at a load it still clears.
 #
 # A day: orders arrive at shelf-side cells; a robot is dispatched to an order,
 # picks it up, carries it to an entrance and drops it off. Reports count, per
@@ -12,8 +18,8 @@
 schema_version: 1
 name: aisles
 description: >-
-  A 14 x 30 floor with four double shelf rows and cross aisles, three
-  entrances, eight robots and two people; 450 orders an hour.
+  A 14 x 32 floor with nine shelf blocks between two-lane aisles, three
+  entrances, eight robots and two people; 600 orders an hour.
 seed: 7
 horizon: 64800             # steps per day: 18 h at one step per second
 days: 3
@@ -22,20 +28,20 @@ step_seconds: 1.0
 layout:
   # '.' free (aisle), '#' shelf, 'E' entrance. Row 0 is the top row.
   grid: |
-    ..............................
-    .########.##########.########.
-    .########.##########.########.
-    ..............................
-    .########.##########.########.
-    .########.##########.########.
-    ..............................
-    .########.##########.########.
-    .########.##########.########.
-    ..............................
-    .########.##########.########.
-    .########.##########.########.
-    ..............................
-    ....E.........E.........E.....
+    ................................
+    ................................
+    ..########..########..########..
+    ..########..########..########..
+    ................................
+    ................................
+    ..########..########..########..
+    ..########..########..########..
+    ................................
+    ................................
+    ..########..########..########..
+    ..########..########..########..
+    ................................
+    .....E..........E..........E....
 
 fleet:
   robots: 8
@@ -46,7 +52,7 @@ fleet:
   patience: 10             # steps blocked in a row before a robot side-steps (a stall)
 
 demand:
-  orders_per_hour: 450
+  orders_per_hour: 600
   cells_from: shelf-adjacent   # only free cells beside a shelf receive orders
   reshuffle: daily
   classes:                 # shares of the shelf-side cells (largest-remainder rounding)

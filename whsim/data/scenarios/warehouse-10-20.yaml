@@ -4,7 +4,11 @@
 # shelf 10 cells long and 2 deep, with open work areas 25 columns wide on the
 # left and right. Ten entrances (workstations) sit on the free columns just
 # inside the frame: five on column 1 and five on column 159. Fifty robots serve
-# orders that arrive at the cells beside the shelves.
+# orders that arrive at the cells beside the shelves. The aisles between
+# shelves are one lane wide: at 600 orders an hour the fleet is about a third
+# busy and clears its jams; at 900 an hour the shortest-path navigator starts
+# to gridlock (thousands of stalls an hour), so this rate is the replica's
+# choice, not a capacity claim.
 #
 # A day: orders arrive at shelf-side cells; a robot is dispatched to an order,
 # picks it up, carries it to an entrance and drops it off. Reports count, per
@@ -14,7 +18,7 @@ schema_version: 1
 name: warehouse-10-20
 description: >-
   Moving AI's warehouse-10-20-10-2-1 (63 x 161) with ten side entrances,
-  fifty robots and 6,000 orders an hour.
+  fifty robots and 600 orders an hour.
 seed: 11
 horizon: 64800             # steps per day: 18 h at one step per second
 days: 1
@@ -43,7 +47,7 @@ fleet:
   patience: 10             # steps blocked in a row before a robot side-steps (a stall)
 
 demand:
-  orders_per_hour: 6000
+  orders_per_hour: 600
   cells_from: shelf-adjacent   # only free cells beside a shelf receive orders
   reshuffle: daily
   classes:                 # the seed's class shares, over the shelf-side cells
