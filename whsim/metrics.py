@@ -189,6 +189,25 @@ class RunResult:
             df = pd.DataFrame(columns=SUMMARY_COLUMNS)
         return df
 
+    def robots_frame(self) -> pd.DataFrame:
+        """One row per robot per day (``robots.csv``): every per-robot counter."""
+        rows = []
+        for d in self.days:
+            for i in range(d.robots):
+                rows.append(
+                    {
+                        "day": d.day,
+                        "robot": i + 1,
+                        "distance": int(d.distance[i]),
+                        "orders_fulfilled": int(d.fulfilled[i]),
+                        "pickups": int(d.pickups[i]),
+                        "idle_steps": int(d.idle_steps[i]),
+                        "blocked_steps": int(d.blocked_steps[i]),
+                        "stalls": int(d.stalls[i]),
+                    }
+                )
+        return pd.DataFrame(rows)
+
     def timings(self) -> pd.DataFrame:
         """One row per day of wall-clock figures (``timings.csv``; not reproducible)."""
         return pd.DataFrame([d.timing() for d in self.days])

@@ -43,6 +43,12 @@ def test_run_writes_the_run_folder(tmp_path: Path) -> None:
     lines = (out / "orders.csv").read_text().splitlines()
     assert lines[0] == "Day,Robot 1,Robot 2,Total"
     assert [ln.split(",")[0] for ln in lines[1:]] == ["Day 1", "Day 2", "Average"]
+    # robots.csv carries the same per-robot counters as the seed tables.
+    robots = [ln.split(",") for ln in (out / "robots.csv").read_text().splitlines()[1:]]
+    dist = [ln.split(",") for ln in (out / "distance.csv").read_text().splitlines()[1:3]]
+    for day in (1, 2):
+        mine = [int(r[2]) for r in robots if r[0] == str(day)]
+        assert [float(v) for v in dist[day - 1][1:]] == [*map(float, mine), float(sum(mine))]
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "complete"
     assert meta["scenario"]["horizon"] == 900

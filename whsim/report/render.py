@@ -8,6 +8,11 @@ A run folder holds (every file written atomically, see :mod:`whsim.atomic`):
     One row per day (:func:`whsim.report.tables.summary_frame`).
 ``orders_log.csv``
     One row per order (:data:`whsim.metrics.ORDER_LOG_COLUMNS`).
+``robots.csv``
+    One row per robot per day: distance, orders fulfilled, pickups, idle,
+    blocked steps and stalls.
+``timings.csv``
+    Wall-clock figures per day (the one machine-dependent file).
 ``run.json``
     Provenance: whsim and library versions, git commit, scenario, seeds,
     policy specs, command line, ``status`` (``complete``/``incomplete``),
@@ -131,6 +136,7 @@ def write_run(
     atomic_write_csv(out_dir / "orders.csv", fulfilled, **seed_csv)
     atomic_write_csv(out_dir / "summary.csv", summary, index=False)
     atomic_write_csv(out_dir / "orders_log.csv", run.orders_log(), index=False)
+    atomic_write_csv(out_dir / "robots.csv", run.robots_frame(), index=False)
     # Wall-clock figures stay out of the tables above, which replay byte for byte.
     atomic_write_csv(out_dir / "timings.csv", run.timings(), index=False)
 

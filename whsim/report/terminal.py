@@ -1,7 +1,7 @@
 """The seed's tables in the terminal, with rich.
 
-Colours and box drawing follow the console: rich prints plain text when the
-output is not a terminal (a pipe, a file, CI), and nothing here forces colour.
+Colours follow the console (none when the output is not a terminal), and so
+does box drawing: a pipe, a file or CI gets plain ASCII rules.
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import pandas as pd
+from rich import box
 from rich.table import Table
 from rich.text import Text
 
@@ -90,13 +91,19 @@ def seed_rich_table(run: RunResult, what: str, width: int | None = None) -> Tabl
     )
 
 
+def _show(console: Console, table: Table) -> None:
+    if not console.is_terminal:
+        table.box = box.ASCII
+    console.print(table)
+
+
 def print_run(run: RunResult, console: Console) -> None:
     """Print a run's two seed tables (and its interruption banner, if any)."""
     banner = banner_text(run)
     if banner:
         console.print(Text(banner, style="bold yellow"))
-    console.print(seed_rich_table(run, "distance", console.width))
-    console.print(seed_rich_table(run, "fulfilled", console.width))
+    _show(console, seed_rich_table(run, "distance", console.width))
+    _show(console, seed_rich_table(run, "fulfilled", console.width))
 
 
 def print_compare(runs: Sequence[RunResult], console: Console, *, baseline: int = 0) -> None:
@@ -112,12 +119,13 @@ def print_compare(runs: Sequence[RunResult], console: Console, *, baseline: int 
         return
     totals = totals_frame(runs).rename(columns=_SHORT)
     totals = totals[["Policy", "Days", "Fulfilled", "Distance", "Lost", "Wait", "Util."]]
-    console.print(
+    _show(
+        console,
         _frame_table(
             totals,
             "Totals per policy (mean per day)",
             {"Days": "{:d}", "Util.": "{:.3f}", "Wait": "{:.2f}"},
-        )
+        ),
     )
     paired = paired_frame(runs, baseline)
     if len(paired):
@@ -133,12 +141,13 @@ def print_compare(runs: Sequence[RunResult], console: Console, *, baseline: int 
                 "Days": paired["Days"],
             }
         )
-        console.print(
+        _show(
+            console,
             _frame_table(
                 short,
                 f"Paired difference versus {runs[baseline].label} (policy - baseline, per day)",
                 {"Days": "{:d}"},
-            )
+            ),
         )
 
 
