@@ -83,6 +83,12 @@ class Dispatcher(Protocol):
     order it should serve next or ``-1``. It may reassign a robot on its way.
     Set ``needs_every_tick = True`` for a dispatcher that acts even when no
     order waits (otherwise the engine skips idle stretches of the day).
+
+    Optionally, ``day_report() -> dict`` is called at the end of the day; its
+    ``"summary"`` figures (reproducible) join the day's ``summary.csv`` row,
+    its ``"timing"`` figures (machine-dependent) join ``timings.csv``, and
+    each of its ``"traces"`` (name -> DataFrame) becomes ``<name>.csv`` in the
+    run folder.
     """
 
     name: ClassVar[str]

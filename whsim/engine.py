@@ -59,12 +59,14 @@ if TYPE_CHECKING:
 __all__ = [
     "DayEngine",
     "DayStreams",
+    "day_demand",
     "day_streams",
     "default_start_cells",
     "policy_label",
     "resolve_policies",
     "simulate",
     "simulate_day",
+    "start_cells",
 ]
 
 STREAMS = ("arrivals", "classes", "humans", "dispatcher", "navigator")
@@ -106,6 +108,47 @@ def default_start_cells(layout: Layout, robots: int, entrance_capacity: int | No
     return np.array(slots, dtype=np.int64)
 
 
+def day_demand(
+    scenario: Scenario, day: int, streams: DayStreams | None = None
+) -> tuple[list[np.ndarray], Arrivals]:
+    """Day ``day``'s class cells and its whole arrival stream.
+
+    The same for every policy (common random numbers): it depends only on
+    the scenario and the day's seed. Bounds and sweeps call this without
+    running the day.
+    """
+    streams = streams or day_streams(scenario.seed, day)
+    layout = scenario.build_layout()
+    explicit = scenario.explicit_class_cells(layout)
+    if explicit is not None:
+        class_cells = explicit
+    else:
+        rng = streams.classes
+        if scenario.demand.reshuffle == "never":
+            rng = day_streams(scenario.seed, 0).classes
+        class_cells = assign_class_cells(
+            scenario.demand_cells(layout), scenario.class_cell_counts(layout), rng
+        )
+    rate = scenario.demand.orders_per_hour * scenario.step_seconds / 3600.0
+    arrivals = draw_arrivals(
+        rate,
+        int(scenario.horizon),
+        [c.orders for c in scenario.demand.classes],
+        class_cells,
+        streams.arrivals,
+    )
+    return class_cells, arrivals
+
+
+def start_cells(scenario: Scenario) -> np.ndarray:
+    """The robots' start cells: ``fleet.start`` or :func:`default_start_cells`."""
+    layout = scenario.build_layout()
+    fleet = scenario.fleet
+    if fleet.start is not None:
+        return _cells_of(layout, fleet.start)
+    return default_start_cells(layout, fleet.robots, fleet.entrance_capacity)
+
+
 def _cells_of(layout: Layout, pairs: list) -> np.ndarray:
     return np.array([layout.cell_at(int(r), int(c)) for r, c in pairs], dtype=np.int64)
 
@@ -145,30 +188,9 @@ class DayEngine:
         fleet = scenario.fleet
         self.idle_return = fleet.idle == "return"
 
-        # Which cells belong to which class today.
-        explicit = scenario.explicit_class_cells(layout)
-        if explicit is not None:
-            self.class_cells = explicit
-        else:
-            rng = streams.classes
-            if scenario.demand.reshuffle == "never":
-                rng = day_streams(scenario.seed, 0).classes
-            self.class_cells = assign_class_cells(
-                scenario.demand_cells(layout), scenario.class_cell_counts(layout), rng
-            )
-        rate = scenario.demand.orders_per_hour * scenario.step_seconds / 3600.0
-        self.arrivals: Arrivals = draw_arrivals(
-            rate,
-            self.horizon,
-            [c.orders for c in scenario.demand.classes],
-            self.class_cells,
-            streams.arrivals,
-        )
+        self.class_cells, self.arrivals = day_demand(scenario, day, streams)
 
-        if fleet.start is not None:
-            start = _cells_of(layout, fleet.start)
-        else:
-            start = default_start_cells(layout, fleet.robots, fleet.entrance_capacity)
+        start = start_cells(scenario)
         humans = scenario.humans
         if humans.count and humans.start is not None:
             human_cells = _cells_of(layout, humans.start)
@@ -281,6 +303,16 @@ class DayEngine:
             # The fleet slept past the last arrival: the rest of the day is idle.
             world.skip_idle(self.horizon - self._next_tick)
             self._next_tick = self.horizon
+        extra: dict = {}
+        timing_extra: dict = {}
+        traces: dict = {}
+        # A dispatcher may report figures of its own (see policies.base.Dispatcher).
+        day_report = getattr(self.dispatcher, "day_report", None)
+        if callable(day_report):
+            report = day_report() or {}
+            extra.update(report.get("summary", {}))
+            timing_extra.update(report.get("timing", {}))
+            traces.update(report.get("traces", {}))
         return DayResult(
             day=self.day,
             horizon=self.horizon,
@@ -296,6 +328,9 @@ class DayEngine:
             ticks=self.ticks,
             decision_seconds=self.decision_seconds,
             wall_seconds=self._wall,
+            extra=extra,
+            timing_extra=timing_extra,
+            traces=traces,
         )
 
     def order_log(self) -> pd.DataFrame:

@@ -75,7 +75,12 @@ class DayResult:
         ticks: Fleet ticks actually computed (the rest were skipped as idle).
         decision_seconds: Wall time spent in the dispatcher and navigator.
         wall_seconds: Wall time of the whole day.
-        extra: Policy- or feature-specific figures (added to the summary row).
+        extra: Policy- or feature-specific figures that replay exactly (added
+            to the summary row, e.g. the day's order bound).
+        timing_extra: Machine-dependent figures (added to the timings row,
+            e.g. a MILP's solve latency).
+        traces: Named per-event tables of the day (e.g. ``latency_trace``);
+            a run folder gets one ``<name>.csv`` per name, all days stacked.
     """
 
     day: int
@@ -93,6 +98,8 @@ class DayResult:
     decision_seconds: float = 0.0
     wall_seconds: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+    timing_extra: dict[str, Any] = field(default_factory=dict)
+    traces: dict[str, pd.DataFrame] = field(default_factory=dict)
 
     @property
     def robots(self) -> int:
@@ -152,6 +159,7 @@ class DayResult:
             "decision_ms_per_tick": (
                 1000.0 * self.decision_seconds / self.ticks if self.ticks else 0.0
             ),
+            **self.timing_extra,
         }
 
 
@@ -207,6 +215,19 @@ class RunResult:
                     }
                 )
         return pd.DataFrame(rows)
+
+    def traces(self) -> dict[str, pd.DataFrame]:
+        """Each named trace of the days, stacked with a ``day`` column first."""
+        names = sorted({name for d in self.days for name in d.traces})
+        out = {}
+        for name in names:
+            parts = [
+                d.traces[name].assign(day=d.day)[["day", *d.traces[name].columns]]
+                for d in self.days
+                if name in d.traces
+            ]
+            out[name] = pd.concat(parts, ignore_index=True)
+        return out
 
     def timings(self) -> pd.DataFrame:
         """One row per day of wall-clock figures (``timings.csv``; not reproducible)."""

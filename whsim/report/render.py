@@ -139,6 +139,8 @@ def write_run(
     atomic_write_csv(out_dir / "robots.csv", run.robots_frame(), index=False)
     # Wall-clock figures stay out of the tables above, which replay byte for byte.
     atomic_write_csv(out_dir / "timings.csv", run.timings(), index=False)
+    for name, trace in run.traces().items():
+        atomic_write_csv(out_dir / f"{name}.csv", trace, index=False)
 
     figures = _draw_figures(run, layout) if plots else []
     keep = {name for name, _, _ in figures}
