@@ -18,7 +18,17 @@ from whsim.scenario import Scenario, load_scenario
 HORIZON = 3600
 SHORT = 1200  # the aisles floor has eight robots and two people: a shorter day
 
-NOT_ARRAYS = {"day", "horizon", "orders", "ticks", "decision_seconds", "wall_seconds", "extra"}
+NOT_ARRAYS = {
+    "day",
+    "horizon",
+    "orders",
+    "ticks",
+    "decision_seconds",
+    "wall_seconds",
+    "extra",
+    "timing_extra",
+    "traces",
+}
 ARRAYS = [f.name for f in dataclasses.fields(DayResult) if f.name not in NOT_ARRAYS]
 
 
@@ -51,6 +61,7 @@ def assert_same_day(a: DayResult, b: DayResult) -> None:
         assert x.dtype == y.dtype, name
         assert np.array_equal(x, y), name
     pd.testing.assert_frame_equal(a.orders, b.orders)
+    assert a.extra == b.extra
 
 
 CASES = [
