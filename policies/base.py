@@ -67,12 +67,14 @@ class PolicyContext:
         horizon: Steps in the day.
         day: 1-based day number.
         scenario_name: The scenario's name.
+        step_seconds: Seconds per step (wall-clock latency to steps).
     """
 
     idle_return: bool
     horizon: int
     day: int
     scenario_name: str = ""
+    step_seconds: float = 1.0
 
 
 @runtime_checkable

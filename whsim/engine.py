@@ -214,6 +214,7 @@ class DayEngine:
             horizon=self.horizon,
             day=day,
             scenario_name=scenario.name,
+            step_seconds=float(scenario.step_seconds),
         )
         dispatcher.reset(self.world.view, streams.dispatcher, context)
         navigator.reset(self.world.view, streams.navigator, context)
@@ -272,6 +273,7 @@ class DayEngine:
     def _tick(self, t: int) -> None:
         world = self.world
         view = world.view
+        world.now = float(t)
         start = _time.perf_counter()
         world.assign(self.dispatcher.assign(view))
         moves = self.navigator.moves(view, world.goals(self.idle_return))

@@ -172,6 +172,7 @@ class World:
         self._visit_base = np.arange(r, dtype=np.int64) * n
         self.arrivals_by_cell = np.zeros(n, dtype=np.int64)
         self.lost = 0
+        self.now = 0.0  # time of the tick being computed; the driver sets it
 
         self._robot_ids = np.arange(r, dtype=np.int64)
         self._no_robot = np.zeros(r, dtype=bool)
@@ -568,6 +569,11 @@ class WorldView:
     def n_waiting(self) -> int:
         """Orders waiting for pickup."""
         return self._w._n_waiting
+
+    @property
+    def now(self) -> float:
+        """Time (steps) of the tick being decided."""
+        return self._w.now
 
     @property
     def n_orders(self) -> int:
