@@ -123,7 +123,9 @@ def totals_frame(runs: Sequence[RunResult], folders: Sequence[str] | None = None
     """One row per policy: days finished and the mean per day of the main figures.
 
     Columns: ``Policy``, (``Folder``), ``Days``, then the means of orders
-    arrived, fulfilled, distance, lost, wait and utilisation.
+    arrived, fulfilled, distance, lost, wait and utilisation; ``Bound`` and
+    ``Fraction of bound`` where the summary carries ``orders_bound``; and
+    ``Decision ms/tick`` (wall time in the policies, this machine).
     """
     rows = []
     for i, run in enumerate(runs):
@@ -134,6 +136,17 @@ def totals_frame(runs: Sequence[RunResult], folders: Sequence[str] | None = None
         row["Days"] = len(s)
         for col, title in _TOTAL_COLUMNS.items():
             row[title] = float(s[col].astype(float).mean()) if len(s) else float("nan")
+        if "orders_bound" in s and len(s):
+            # The day's bound is shared by every policy (it depends on the arrivals only).
+            row["Bound"] = float(s["orders_bound"].astype(float).mean())
+            row["Fraction of bound"] = float(
+                (s["orders_fulfilled"].astype(float) / s["orders_bound"].astype(float)).mean()
+            )
+        t = run.timings()
+        if len(t):
+            row["Decision ms/tick"] = float(
+                1000.0 * t["decision_seconds"].sum() / max(int(t["ticks"].sum()), 1)
+            )
         rows.append(row)
     return pd.DataFrame(rows)
 
