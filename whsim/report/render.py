@@ -69,6 +69,7 @@ __all__ = [
     "run_metadata",
     "run_title",
     "scenario_facts",
+    "trace_stats",
     "write_run",
 ]
 
@@ -569,6 +570,28 @@ def html_paragraphs(text: str | None, css: str | None = None) -> str:
     return "\n".join(f"<p{cls}>" + html.escape(p).replace("\n", "<br>\n") + "</p>" for p in parts)
 
 
+def trace_stats(run: RunResult) -> dict[str, pd.DataFrame]:
+    """Distribution of each numeric column of each trace (count, mean, p50, p95, max)."""
+    out = {}
+    for name, trace in run.traces().items():
+        numeric = trace.drop(columns=["day"]).select_dtypes("number")
+        if numeric.empty:
+            continue
+        rows = [
+            {
+                "Column": col,
+                "Count": int(numeric[col].count()),
+                "Mean": float(numeric[col].mean()),
+                "p50": float(numeric[col].quantile(0.5)),
+                "p95": float(numeric[col].quantile(0.95)),
+                "Max": float(numeric[col].max()),
+            }
+            for col in numeric.columns
+        ]
+        out[name] = pd.DataFrame(rows)
+    return out
+
+
 def run_title(run: RunResult) -> str:
     """The report's title: scenario name and policy label."""
     return f"{run.scenario.name}: {run.label}"
@@ -619,6 +642,13 @@ def _report_md(
             markdown_table(run.timings(), formats=SUMMARY_FORMATS),
             "",
         ]
+    for name, stats in trace_stats(run).items():
+        out += [
+            f"## {md_escape(name)} (`{md_escape(name)}.csv`)",
+            "",
+            markdown_table(stats),
+            "",
+        ]
     if figures:
         out += ["## Plots", ""]
         for name, caption, _ in figures:
@@ -655,6 +685,11 @@ def _report_html(
         body += [
             "<h2>Timing (this machine, not reproducible)</h2>",
             html_table(run.timings(), formats=SUMMARY_FORMATS),
+        ]
+    for name, stats in trace_stats(run).items():
+        body += [
+            f"<h2>{html.escape(name)} ({html.escape(name)}.csv)</h2>",
+            html_table(stats),
         ]
     if figures:
         body.append("<h2>Plots</h2>")
