@@ -49,6 +49,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
     "dispatcher": {
         "asnas": "policies.dispatch.asnas:Asnas",
         "asnas-swap": "policies.dispatch.asnas:AsnasSwap",
+        "hungarian": "policies.dispatch.hungarian:Hungarian",
         "random": "policies.dispatch.random:RandomDispatcher",
     },
     "navigator": {

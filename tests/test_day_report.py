@@ -33,7 +33,8 @@ class Reporting(AsnasSwap):
 def test_day_report_lands_in_summary_timings_and_a_trace_file(tmp_path):
     scn = load_scenario("seed-replica", horizon=600, days=1)
     day = DayEngine(scn, 1, Reporting(), make_navigator("shortest-path")).run()
-    assert day.extra == {"assign_calls": day.ticks}
+    assert day.extra["assign_calls"] == day.ticks
+    assert day.extra["orders_bound"] >= day.fulfilled.sum()
     run = RunResult(scn, "reporting", "reporting", "shortest-path", days=[day])
     write_run(run, tmp_path, plots=False)
     summary = pd.read_csv(tmp_path / "summary.csv")

@@ -48,6 +48,7 @@ from policies.base import (
     parse_policy_spec,
     policy_params,
 )
+from whsim.bounds import orders_upper_bound
 from whsim.demand import Arrivals, assign_class_cells, draw_arrivals
 from whsim.layout import Layout
 from whsim.metrics import ORDER_LOG_COLUMNS, DayResult, RunResult
@@ -163,6 +164,7 @@ class DayEngine:
         navigator: Decides moves.
         skip_idle: Sleep through stretches with nothing to do (identical
             results; False ticks every step, for tests and learning envs).
+        arrivals: Replace the day's drawn arrival stream (tests, replays).
 
     Use :meth:`run` for a whole day, or :meth:`run_until` to advance it
     step by step (the Gymnasium envs do), then :meth:`result`.
@@ -176,6 +178,7 @@ class DayEngine:
         navigator: Navigator,
         *,
         skip_idle: bool = True,
+        arrivals: Arrivals | None = None,
     ) -> None:
         self.scenario = scenario
         self.day = day
@@ -189,8 +192,10 @@ class DayEngine:
         self.idle_return = fleet.idle == "return"
 
         self.class_cells, self.arrivals = day_demand(scenario, day, streams)
+        if arrivals is not None:
+            self.arrivals = arrivals  # a hand-made stream (tests, replays)
 
-        start = start_cells(scenario)
+        self.start = start = start_cells(scenario)
         humans = scenario.humans
         if humans.count and humans.start is not None:
             human_cells = _cells_of(layout, humans.start)
@@ -305,7 +310,12 @@ class DayEngine:
             # The fleet slept past the last arrival: the rest of the day is idle.
             world.skip_idle(self.horizon - self._next_tick)
             self._next_tick = self.horizon
-        extra: dict = {}
+        # The day's bound depends on the arrivals only, so every policy shares it.
+        extra: dict = {
+            "orders_bound": orders_upper_bound(
+                self.layout, self.arrivals, len(self.start), self.horizon, self.start
+            )
+        }
         timing_extra: dict = {}
         traces: dict = {}
         # A dispatcher may report figures of its own (see policies.base.Dispatcher).
