@@ -50,6 +50,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
         "asnas": "policies.dispatch.asnas:Asnas",
         "asnas-swap": "policies.dispatch.asnas:AsnasSwap",
         "hungarian": "policies.dispatch.hungarian:Hungarian",
+        "milp": "policies.dispatch.milp:MilpDispatcher",
         "random": "policies.dispatch.random:RandomDispatcher",
     },
     "navigator": {
