@@ -21,7 +21,7 @@ from policies.base import make_dispatcher, make_navigator
 from whsim.engine import DayEngine, resolve_policies
 from whsim.scenario import load_scenario, parse_scenario
 
-DEFAULT_POLICIES = "random,asnas,asnas-swap,hungarian,milp:latency=0"
+DEFAULT_POLICIES = "random,asnas,asnas-swap,hungarian,milp:latency=0;work_limit=0.5"
 
 
 class Timed:
