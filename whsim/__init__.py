@@ -37,6 +37,7 @@ _EXPORTS = {
     "World": "whsim.world",
     "WorldView": "whsim.world",
     "seed_table": "whsim.report.tables",
+    "run_sweep": "whsim.sweep",
 }
 
 __all__ = [
@@ -54,6 +55,7 @@ __all__ = [
     "WorldView",
     "__version__",
     "load_scenario",
+    "run_sweep",
     "seed_table",
     "shipped_scenarios",
     "simulate",
@@ -67,6 +69,7 @@ if TYPE_CHECKING:
     from whsim.metrics import DayResult, RunResult
     from whsim.report.tables import seed_table
     from whsim.scenario import Scenario, load_scenario, shipped_scenarios
+    from whsim.sweep import run_sweep
     from whsim.world import World, WorldView
 
 

@@ -192,6 +192,28 @@ def run(
         out.print(f"Report: {target / 'report.md'}")
 
 
+ExecutorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--executor",
+        help="Where the days run: serial, process (a local process pool) or dask. "
+        "Default: process, or dask with --scheduler.",
+        metavar="serial|process|dask",
+    ),
+]
+JobsOpt = Annotated[
+    int | None,
+    typer.Option("--jobs", help="Worker processes (default: the CPU cores).", min=1),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Send the days to the Dask cluster at tcp://HOST:PORT (implies --executor dask).",
+    ),
+]
+
+
 @app.command()
 def compare(
     scenario: ScenarioArg = "default",
@@ -206,28 +228,30 @@ def compare(
     horizon: HorizonOpt = None,
     out_dir: OutOpt = None,
     force: ForceOpt = False,
+    executor: ExecutorOpt = None,
+    jobs: JobsOpt = None,
+    scheduler: SchedulerOpt = None,
 ) -> None:
-    """Run several policies on the same days (same arrivals) and compare them."""
-    from whsim.engine import resolve_policies
-    from whsim.report.terminal import print_compare
+    """Run several policies on the same days (same arrivals) and compare them.
 
+    The (policy, day) runs go to a process pool by default; the tables are the
+    same whatever the executor.
+    """
+    from whsim.report.terminal import print_compare
+    from whsim.sweep import check_pairs
+
+    executor = _executor(executor, scheduler)
     scn = _load(scenario, seed, horizon, days)
     d_list = [p.strip() for p in policies.split(",") if p.strip()]
     n_list = [n.strip() for n in navigators.split(",") if n.strip()] if navigators else [None]
     if not d_list:
         raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
     pairs = [(d, n) for d in d_list for n in n_list]
-    for d, n in pairs:
-        from policies.base import make_dispatcher, make_navigator
-
-        d_spec, n_spec = resolve_policies(scn, d, n)
-        make_dispatcher(d_spec)
-        make_navigator(n_spec)
+    check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
     target = out_dir or Path("reports") / "runs" / scn.name / "compare"
     _check_out_dir(target, force)
-    runs = []
     try:
-        _compare_days(scn, pairs, runs, target)
+        runs = _compare_days(scn, pairs, target, executor, jobs, scheduler)
     except KeyboardInterrupt as exc:
         _interrupted(exc, target)
     if OPTS.json:
@@ -238,34 +262,66 @@ def compare(
         out.print(f"Report: {target / 'compare.md'}")
 
 
-def _compare_days(scn, pairs, runs: list, target: Path) -> None:
-    from whsim.engine import simulate
+def _executor(executor: str | None, scheduler: str | None) -> str:
+    """The ``--executor`` to use; ``--scheduler`` implies (and needs) dask."""
+    from whsim.sweep import EXECUTORS
+
+    if executor is not None and executor not in EXECUTORS:
+        raise WhsimError(f"--executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None:
+        if executor not in (None, "dask"):
+            raise WhsimError(
+                f"--scheduler sends the days to a Dask cluster, so it needs --executor dask, "
+                f"got --executor {executor}; drop --executor or make it dask"
+            )
+        return "dask"
+    return executor or "process"
+
+
+def _compare_days(scn, pairs, target: Path, executor: str, jobs, scheduler) -> list:
+    """Run the sweep with a progress bar; write the comparison, partial on Ctrl-C."""
     from whsim.report.compare import write_compare
+    from whsim.sweep import run_sweep
 
     with _progress() as progress:
         task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=len(pairs) * scn.days)
         try:
-            for d, n in pairs:
-                runs.append(simulate(scn, d, navigator=n, on_day=lambda _r: progress.advance(task)))
+            runs = run_sweep(
+                scn,
+                pairs,
+                executor=executor,
+                jobs=jobs,
+                scheduler=scheduler,
+                on_result=lambda _i, _day: progress.advance(task),
+            )
         except KeyboardInterrupt as exc:
-            partial = getattr(exc, "result", None)
-            if partial is not None and partial.days:
-                runs.append(partial)
-            if runs:
-                write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
+            partial = [r for r in getattr(exc, "result", None) or [] if r.days]
+            if partial:
+                write_compare(
+                    partial, target, command=_command_line(), seeds=_seeds(scn), force=True
+                )
             raise
     write_compare(runs, target, command=_command_line(), seeds=_seeds(scn), force=True)
+    return runs
 
 
 def _interrupted(exc: KeyboardInterrupt, target: Path) -> None:
-    """Ctrl-C: say what was kept and exit 130 (the report was already written)."""
+    """Ctrl-C: say what was kept and exit 130 (the report was already written).
+
+    ``exc.result`` is the run of ``run`` or the list of runs of ``compare``.
+    """
     if OPTS.debug:
         raise exc
     partial = getattr(exc, "result", None)
-    done = len(partial.days) if partial is not None else 0
+    if isinstance(partial, list):
+        done = sum(len(r.days) for r in partial)
+        kept = sum(1 for r in partial if r.days)
+        what = f"{done} day(s) of {kept} polic{'y' if kept == 1 else 'ies'} finished and kept"
+    else:
+        done = len(partial.days) if partial is not None else 0
+        what = f"{done} day(s) of the current run finished and kept"
     print(
-        f"interrupted: {done} day(s) of the current run finished and kept in {target}; "
-        "the report is marked incomplete",
+        f"interrupted: {what} in {target}; the report is marked incomplete",
         file=sys.stderr,
         flush=True,
     )

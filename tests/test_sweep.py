@@ -1,0 +1,247 @@
+"""Sweeps: the same tables whatever the executor, early input errors, Ctrl-C."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import whsim.sweep as sweep
+from whsim.engine import simulate
+from whsim.errors import PolicyNotFound, PolicyParamError, WhsimError
+from whsim.metrics import DayResult, RunResult
+from whsim.scenario import load_scenario
+from whsim.sweep import run_sweep
+
+PAIRS = [("asnas", None), ("asnas-swap", None), ("random", None)]
+DAYS = 3
+# Wall-clock figures differ between any two runs; everything else must not.
+MACHINE_FIELDS = {"decision_seconds", "wall_seconds", "timing_extra"}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("seed-replica", horizon=900, days=DAYS)
+
+
+@pytest.fixture(scope="module")
+def serial_runs(scenario) -> list[RunResult]:
+    return run_sweep(scenario, PAIRS, executor="serial")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    ) as cluster:
+        yield cluster
+
+
+def assert_same_day(a: DayResult, b: DayResult) -> None:
+    for f in dataclasses.fields(DayResult):
+        if f.name in MACHINE_FIELDS:
+            continue
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+            assert x.dtype == y.dtype, f.name
+        elif isinstance(x, pd.DataFrame):
+            pd.testing.assert_frame_equal(x, y, check_exact=True)
+        elif f.name == "traces":
+            assert x.keys() == y.keys()
+            for name in x:
+                pd.testing.assert_frame_equal(x[name], y[name], check_exact=True)
+        else:
+            assert x == y, f.name
+
+
+def assert_same_runs(expected: list[RunResult], got: list[RunResult]) -> None:
+    assert [r.label for r in got] == [r.label for r in expected]
+    for a, b in zip(expected, got, strict=True):
+        assert (b.dispatcher, b.navigator, b.complete) == (a.dispatcher, a.navigator, True)
+        assert [d.day for d in b.days] == list(range(1, DAYS + 1))
+        pd.testing.assert_frame_equal(a.summary(), b.summary(), check_exact=True)
+        pd.testing.assert_frame_equal(a.robots_frame(), b.robots_frame(), check_exact=True)
+        for da, db in zip(a.days, b.days, strict=True):
+            assert_same_day(da, db)
+
+
+# ------------------------------------------------------------ same results
+def test_scenario_pickles_to_an_equal_scenario_with_its_layout(scenario) -> None:
+    back = pickle.loads(pickle.dumps(scenario))
+    assert back == scenario
+    assert (back.source, back.base_dir) == (scenario.source, scenario.base_dir)
+    layout = back.build_layout()
+    np.testing.assert_array_equal(layout.coords, scenario.build_layout().coords)
+
+
+def test_serial_sweep_matches_simulate(scenario, serial_runs) -> None:
+    for (policy, _), run in zip(PAIRS, serial_runs, strict=True):
+        alone = simulate(scenario, policy)
+        assert run.label == alone.label == policy
+        assert_same_runs([alone], [run])
+
+
+def test_process_pool_gives_the_serial_tables(scenario, serial_runs) -> None:
+    seen: list[tuple[int, int]] = []
+    runs = run_sweep(
+        scenario, PAIRS, executor="process", jobs=2, on_result=lambda i, d: seen.append((i, d.day))
+    )
+    assert_same_runs(serial_runs, runs)
+    assert sorted(seen) == [(i, day) for i in range(len(PAIRS)) for day in range(1, DAYS + 1)]
+
+
+def test_dask_cluster_gives_the_serial_tables(scenario, serial_runs, cluster) -> None:
+    runs = run_sweep(scenario, PAIRS, scheduler=cluster.scheduler_address)
+    assert_same_runs(serial_runs, runs)
+    # Explicitly dask, fewer days than the scenario's: a prefix of the same days.
+    short = run_sweep(scenario, PAIRS[:1], 2, executor="dask", scheduler=cluster.scheduler_address)
+    assert [d.day for d in short[0].days] == [1, 2]
+    assert_same_day(short[0].days[1], serial_runs[0].days[1])
+
+
+# ----------------------------------------------------------- input errors
+@pytest.fixture
+def no_work(monkeypatch):
+    def forbidden(*args, **kwargs):
+        raise AssertionError("work was sent before the input was checked")
+
+    for name in ("_run_serial", "_run_processes", "_run_dask"):
+        monkeypatch.setattr(sweep, name, forbidden)
+
+
+def test_unknown_policy_fails_before_any_work(scenario, no_work) -> None:
+    with pytest.raises(PolicyNotFound, match="Did you mean 'asnas-swap'"):
+        run_sweep(scenario, [("asnas", None), ("asnas_swap", None)], executor="process")
+    with pytest.raises(PolicyNotFound, match="unknown navigator"):
+        run_sweep(scenario, [("asnas", "shortest_path")], executor="dask")
+    with pytest.raises(PolicyParamError):
+        run_sweep(scenario, [("asnas:chainin=true", None)], executor="serial")
+
+
+def test_bad_executor_arguments(scenario, no_work) -> None:
+    with pytest.raises(WhsimError, match="needs the dask executor"):
+        run_sweep(scenario, PAIRS, executor="process", scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(WhsimError, match="executor: must be one of serial, process, dask"):
+        run_sweep(scenario, PAIRS, executor="threads")  # type: ignore[arg-type]
+    with pytest.raises(WhsimError, match="jobs: must be >= 1"):
+        run_sweep(scenario, PAIRS, jobs=0)
+    with pytest.raises(WhsimError, match="at least one"):
+        run_sweep(scenario, [])
+
+
+def test_malformed_scheduler_address(scenario) -> None:
+    pytest.importorskip("distributed")
+    with pytest.raises(WhsimError, match="not a Dask scheduler address"):
+        run_sweep(scenario, PAIRS, scheduler="localhost")
+
+
+def test_missing_dask_says_how_to_install_it(scenario, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import now raises ImportError
+    with pytest.raises(WhsimError, match=r"install whsim\[dask\]"):
+        run_sweep(scenario, PAIRS, executor="dask")
+
+
+# ------------------------------------------------------------------ Ctrl-C
+def _interrupt_after(n: int):
+    count = 0
+
+    def on_result(pair: int, day: DayResult) -> None:
+        nonlocal count
+        count += 1
+        if count >= n:
+            raise KeyboardInterrupt
+
+    return on_result
+
+
+@pytest.mark.parametrize("executor", ["serial", "process", "dask"])
+def test_ctrl_c_keeps_finished_days(scenario, serial_runs, executor, request) -> None:
+    kwargs: dict = {"executor": executor, "jobs": 2}
+    if executor == "dask":
+        kwargs["scheduler"] = request.getfixturevalue("cluster").scheduler_address
+    with pytest.raises(KeyboardInterrupt) as exc:
+        run_sweep(scenario, PAIRS, on_result=_interrupt_after(4), **kwargs)
+    partial = exc.value.result  # type: ignore[attr-defined]
+    assert [r.label for r in partial] == [r.label for r in serial_runs]
+    assert sum(len(r.days) for r in partial) == 4
+    for run, full in zip(partial, serial_runs, strict=True):
+        assert run.complete is False
+        days = [d.day for d in run.days]
+        assert days == sorted(days)
+        for d in run.days:
+            assert_same_day(d, full.days[d.day - 1])
+    if executor == "serial":  # day by day: day 1 of every policy, then day 2
+        assert [len(r.days) for r in partial] == [2, 1, 1]
+
+
+# --------------------------------------------------------------------- CLI
+@pytest.fixture
+def whsim_main(monkeypatch, tmp_path: Path):
+    """``whsim`` run in this process, in ``tmp_path``, with fresh global flags: its exit code."""
+    from whsim import cli
+
+    monkeypatch.chdir(tmp_path)
+
+    def run(*args: str) -> int:
+        monkeypatch.setattr(cli, "OPTS", cli._Options())
+        try:
+            cli.main(list(args))
+        except SystemExit as exc:
+            return int(exc.code or 0)
+        return 0
+
+    return run
+
+
+def test_cli_dask_writes_the_serial_tables(tmp_path: Path, whsim_main) -> None:
+    pytest.importorskip("distributed")
+    base = ["compare", "seed-replica", "--policies", "asnas,asnas-swap"]
+    base += ["--days", "2", "--horizon", "600", "--quiet"]
+    env = {**os.environ, "COLUMNS": "120", "MPLBACKEND": "Agg"}
+    # The dask run in a subprocess, as a user runs it; the serial one here meanwhile.
+    dask_args = [*base, "--executor", "dask", "--jobs", "2", "--out", "d"]
+    dask_run = subprocess.Popen(
+        [sys.executable, "-m", "whsim.cli", *dask_args],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        assert whsim_main(*base, "--executor", "serial", "--out", "s") == 0
+        _, err = dask_run.communicate(timeout=300)
+    finally:
+        if dask_run.poll() is None:
+            dask_run.kill()
+    assert dask_run.returncode == 0, err
+    for policy in ("asnas", "asnas-swap"):
+        for name in ("distance.csv", "orders.csv", "summary.csv", "orders_log.csv"):
+            dask_file, serial_file = (tmp_path / f / policy / name for f in ("d", "s"))
+            assert dask_file.read_bytes() == serial_file.read_bytes(), f"{policy}/{name}"
+
+
+def test_cli_scheduler_needs_dask(tmp_path: Path, whsim_main, capsys) -> None:
+    code = whsim_main(
+        "compare", "seed-replica", "--executor", "serial", "--scheduler", "tcp://127.0.0.1:8786"
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "--scheduler" in err and "--executor dask" in err and "Traceback" not in err
+    assert not (tmp_path / "reports").exists()
+    assert whsim_main("compare", "seed-replica", "--executor", "threads") == 2
+    assert "must be one of serial, process, dask" in capsys.readouterr().err

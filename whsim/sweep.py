@@ -1,0 +1,376 @@
+"""Many days of one scenario under several policies: serially, on a process pool, or on Dask.
+
+The unit of work is one (policy pair, day). A day is independent of every
+other given the scenario, its day number and the policy specs: day k's seed
+is ``SeedSequence(scenario.seed, spawn_key=(k,))`` whoever runs it (see
+:mod:`whsim.engine`), so the tables are identical whatever the executor,
+the number of workers or the order in which days finish.
+
+Executors:
+
+* ``serial``: in this process, one day after another.
+* ``process``: a :class:`concurrent.futures.ProcessPoolExecutor` of ``jobs``
+  workers started with ``spawn`` (safe whatever threads this process runs).
+* ``dask``: a ``distributed.LocalCluster`` of ``jobs`` single-threaded worker
+  processes, started and closed here; or, with ``scheduler``, the Dask
+  cluster at that address (its workers need whsim, and any plugin policies,
+  installed). Dask is the optional extra ``whsim[dask]``.
+
+The scenario travels once to each worker, with its built layout, so remote
+workers need no map files. Tasks are sent day by day (day 1 of every pair,
+then day 2, ...), so an interrupted sweep keeps paired days.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+from policies.base import PolicySpec, make_dispatcher, make_navigator
+from whsim.engine import DayEngine, policy_label, resolve_policies, scenario_navigator
+from whsim.errors import WhsimError
+from whsim.metrics import DayResult, RunResult
+
+if TYPE_CHECKING:
+    from whsim.scenario import Scenario
+
+__all__ = ["EXECUTORS", "Executor", "Pair", "check_pairs", "default_jobs", "run_sweep"]
+
+Executor = Literal["serial", "process", "dask"]
+"""How a sweep runs its days."""
+
+Pair = tuple[str | None, str | None]
+"""A (dispatcher spec, navigator spec); None keeps the scenario's policy."""
+
+EXECUTORS: tuple[Executor, ...] = ("serial", "process", "dask")
+
+OnResult = Callable[[int, DayResult], None]
+
+
+@dataclass(frozen=True)
+class _Task:
+    """One day of one pair: what a worker needs besides the scenario."""
+
+    pair: int
+    day: int
+    dispatcher: PolicySpec
+    navigator: PolicySpec
+
+
+def run_sweep(
+    scenario: Scenario,
+    pairs: list[Pair],
+    days: int | None = None,
+    *,
+    executor: Executor | None = None,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    on_result: OnResult | None = None,
+) -> list[RunResult]:
+    """Simulate ``days`` days of ``scenario`` under each (dispatcher, navigator) pair.
+
+    Args:
+        scenario: The resolved scenario (e.g. from :func:`~whsim.scenario.load_scenario`).
+        pairs: ``(dispatcher, navigator)`` specs (``NAME`` or ``NAME:k=v;...``);
+            None keeps the scenario's ``dispatch`` / ``navigation``.
+        days: Days per pair (default: ``scenario.days``); day k uses seed child k.
+        executor: ``"serial"``, ``"process"`` or ``"dask"``. Default ``"process"``,
+            or ``"dask"`` when ``scheduler`` is given.
+        jobs: Worker processes for ``process`` and a local Dask cluster
+            (default: :func:`default_jobs`, the usable cores); ignored by
+            ``serial`` and by a remote cluster, which has its own workers.
+        scheduler: A Dask scheduler address (``tcp://HOST:PORT``); implies ``dask``.
+        on_result: Called in this process as ``on_result(pair_index, day_result)``
+            as each day arrives (in completion order), e.g. to advance a progress bar.
+
+    Returns:
+        One :class:`~whsim.metrics.RunResult` per pair, in the order of ``pairs``,
+        labelled as :func:`~whsim.engine.simulate` labels them, days in day
+        order, ``complete`` True. The tables do not depend on the executor.
+
+    Raises:
+        WhsimError: An unknown policy or parameter (raised before any work is
+            sent), a bad executor or ``jobs``, ``scheduler`` with a non-Dask
+            executor, Dask not installed, or an unreachable scheduler.
+        KeyboardInterrupt: On Ctrl-C pending days are cancelled and the workers
+            shut down; ``exc.result`` holds one RunResult per pair with the
+            finished days only (in day order, ``complete`` False).
+    """
+    executor = _check_executor(executor, scheduler)
+    n_days = scenario.days if days is None else int(days)
+    if n_days < 1:
+        raise WhsimError(f"days: must be >= 1, got {n_days}")
+    if jobs is not None and int(jobs) < 1:
+        raise WhsimError(f"jobs: must be >= 1, got {jobs}")
+    if not pairs:
+        raise WhsimError("pairs: give at least one (dispatcher, navigator) pair")
+    n_jobs = int(jobs) if jobs is not None else default_jobs()
+
+    runs, specs = _prepare_runs(scenario, pairs)
+    tasks = [
+        _Task(i, day, d_spec, n_spec)
+        for day in range(1, n_days + 1)
+        for i, (d_spec, n_spec) in enumerate(specs)
+    ]
+    finished: dict[tuple[int, int], DayResult] = {}
+
+    def record(task: _Task, result: DayResult) -> None:
+        finished[task.pair, task.day] = result
+        if on_result is not None:
+            on_result(task.pair, result)
+
+    try:
+        if executor == "serial":
+            _run_serial(scenario, tasks, record)
+        elif executor == "process":
+            _run_processes(scenario, tasks, record, min(n_jobs, len(tasks)))
+        else:
+            _run_dask(scenario, tasks, record, min(n_jobs, len(tasks)), scheduler)
+    except KeyboardInterrupt as exc:
+        exc.result = _collect(runs, finished, complete=False)  # type: ignore[attr-defined]
+        raise
+    return _collect(runs, finished, complete=True)
+
+
+def check_pairs(scenario: Scenario, pairs: list[Pair]) -> list[str]:
+    """Resolve and build each pair's policies once; return the run labels.
+
+    Raises:
+        WhsimError: An unknown policy name or parameter (``PolicyNotFound``,
+            ``PolicyParamError``), with a did-you-mean suggestion.
+    """
+    return [run.label for run in _prepare_runs(scenario, pairs)[0]]
+
+
+def default_jobs() -> int:
+    """The CPU cores this process may use (its affinity mask where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return os.cpu_count() or 1
+
+
+# ------------------------------------------------------------------ set-up
+def _check_executor(executor: str | None, scheduler: str | None) -> Executor:
+    if executor is None:
+        return "dask" if scheduler is not None else "process"
+    if executor not in EXECUTORS:
+        raise WhsimError(f"executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None and executor != "dask":
+        raise WhsimError(
+            f"scheduler {scheduler!r} needs the dask executor, got executor {executor!r}; "
+            "drop the executor or use dask"
+        )
+    return executor  # type: ignore[return-value]
+
+
+def _prepare_runs(
+    scenario: Scenario, pairs: list[Pair]
+) -> tuple[list[RunResult], list[tuple[PolicySpec, PolicySpec]]]:
+    """Resolve each pair and build its policies once, so bad input fails before any work."""
+    runs, specs = [], []
+    default_navigator = scenario_navigator(scenario)
+    for dispatcher, navigator in pairs:
+        d_spec, n_spec = resolve_policies(scenario, dispatcher, navigator)
+        make_dispatcher(d_spec)
+        make_navigator(n_spec)
+        specs.append((d_spec, n_spec))
+        runs.append(
+            RunResult(
+                scenario=scenario,
+                label=policy_label(d_spec, n_spec, default_navigator),
+                dispatcher=str(d_spec),
+                navigator=str(n_spec),
+                complete=False,
+            )
+        )
+    return runs, specs
+
+
+def _collect(
+    runs: list[RunResult], finished: dict[tuple[int, int], DayResult], *, complete: bool
+) -> list[RunResult]:
+    out = []
+    for i, shell in enumerate(runs):
+        days = [finished[key] for key in sorted(k for k in finished if k[0] == i)]
+        out.append(
+            RunResult(
+                scenario=shell.scenario,
+                label=shell.label,
+                dispatcher=shell.dispatcher,
+                navigator=shell.navigator,
+                days=days,
+                complete=complete,
+            )
+        )
+    return out
+
+
+# ------------------------------------------------------------- the worker
+def _simulate_task(scenario: Scenario, task: _Task) -> DayResult:
+    """Simulate one day of one pair (what every executor runs, wherever it runs)."""
+    engine = DayEngine(
+        scenario, task.day, make_dispatcher(task.dispatcher), make_navigator(task.navigator)
+    )
+    return engine.run()
+
+
+_WORKER_SCENARIO: Scenario | None = None
+
+
+def _init_process(scenario: Scenario) -> None:
+    """Process-pool initializer: keep the scenario; leave Ctrl-C to the parent."""
+    global _WORKER_SCENARIO
+    # A terminal's Ctrl-C reaches the whole process group; the parent cancels
+    # the work and ends the workers, so they must not die mid-message.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_SCENARIO = scenario
+
+
+def _process_task(task: _Task) -> DayResult:
+    if _WORKER_SCENARIO is None:  # pragma: no cover - the initializer always runs first
+        raise RuntimeError("whsim.sweep worker started without its scenario")
+    return _simulate_task(_WORKER_SCENARIO, task)
+
+
+# -------------------------------------------------------------- executors
+def _run_serial(scenario: Scenario, tasks: list[_Task], record) -> None:
+    for task in tasks:
+        record(task, _simulate_task(scenario, task))
+
+
+def _run_processes(scenario: Scenario, tasks: list[_Task], record, jobs: int) -> None:
+    pool = ProcessPoolExecutor(
+        max_workers=jobs,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_process,
+        initargs=(scenario,),
+    )
+    ok = False
+    try:
+        pending: dict[Future, _Task] = {pool.submit(_process_task, t): t for t in tasks}
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in sorted(done, key=lambda f: (pending[f].day, pending[f].pair)):
+                record(pending.pop(future), future.result())
+        ok = True
+    finally:
+        if ok:
+            pool.shutdown(wait=True)
+        else:
+            _abort_pool(pool)
+
+
+def _abort_pool(pool: ProcessPoolExecutor) -> None:
+    """Cancel queued days and end the workers now (a running day cannot be cancelled)."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.terminate()
+    for proc in processes:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=5)
+
+
+def _run_dask(
+    scenario: Scenario, tasks: list[_Task], record, jobs: int, scheduler: str | None
+) -> None:
+    distributed = _import_distributed()
+    with _dask_client(distributed, jobs, scheduler) as client:
+        remote_scenario = client.scatter(scenario, broadcast=True, hash=False)
+        futures = [
+            client.submit(_simulate_task, remote_scenario, task, pure=False, key=_task_key(task))
+            for task in tasks
+        ]
+        by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        try:
+            for future, result in distributed.as_completed(
+                futures, loop=client.loop, with_results=True
+            ):
+                record(by_key[future.key], result)
+        except BaseException:
+            client.cancel(futures, force=True)
+            raise
+
+
+def _task_key(task: _Task) -> str:
+    return f"whsim-day-{task.day}-pair-{task.pair}-{os.urandom(4).hex()}"
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError:
+        raise WhsimError(
+            "the dask executor needs Dask: install whsim[dask] "
+            "(pip install 'whsim[dask]'), or use --executor process"
+        ) from None
+    return distributed
+
+
+def _ignore_sigint() -> None:
+    """Run on each worker of a local cluster: Ctrl-C is the client's to handle.
+
+    The cluster's workers share this terminal's process group; without this
+    each would print its own KeyboardInterrupt while the client shuts down.
+    """
+    with contextlib.suppress(ValueError):  # not the main thread: nothing to do
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _check_address(address: str) -> None:
+    """Reject a malformed address before a Client is made (a failed one hangs at exit)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.comm.registry import backends
+
+    try:
+        scheme, location = parse_address(address)
+        if scheme not in backends:
+            raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(sorted(backends))}")
+        if scheme in ("tcp", "tls"):
+            parse_host_port(location)
+    except ValueError as exc:
+        raise WhsimError(
+            f"scheduler: {address!r} is not a Dask scheduler address ({exc}); "
+            "give it as tcp://HOST:PORT"
+        ) from None
+
+
+@contextlib.contextmanager
+def _dask_client(distributed, jobs: int, scheduler: str | None) -> Iterator[Any]:
+    if scheduler is not None:
+        _check_address(scheduler)
+        try:
+            client = distributed.Client(scheduler, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise WhsimError(
+                f"cannot reach the Dask scheduler at {scheduler!r} ({exc}); "
+                "give its address as tcp://HOST:PORT"
+            ) from None
+        with client:
+            yield client
+        return
+    import dask
+
+    # No dashboard, so nobody reads the workers' statistical profiler; it
+    # wakes every 10 ms and takes the GIL from the simulation thread. Shutdown
+    # races (a heartbeat to a closing scheduler) log errors nobody can act on;
+    # a failed day still raises here.
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = distributed.LocalCluster(
+            n_workers=jobs,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.CRITICAL,
+        )
+    with cluster, distributed.Client(cluster, set_as_default=False) as client:
+        client.run(_ignore_sigint)
+        yield client
