@@ -9,7 +9,8 @@ and beside them:
     each policy against the baseline with a 95 % t-interval over days, and a
     bar chart.
 ``compare_totals.csv``
-    One row per policy: means over days of the main summary columns.
+    One row per policy: means over days of the main summary columns (the
+    wall-clock decision time per tick appears only in the Markdown/HTML).
 ``compare_paired.csv``
     One row per (policy, measure): the paired difference against the baseline.
 ``compare_orders.png``
@@ -262,7 +263,13 @@ def write_compare(
 
     totals = totals_frame(runs, folders)
     paired = paired_frame(runs, baseline)
-    atomic_write_csv(out_dir / "compare_totals.csv", totals, index=False)
+    # The decision time is wall clock: keep it out of the CSV so that the
+    # tables replay byte for byte (it stays in compare.md / compare.html).
+    atomic_write_csv(
+        out_dir / "compare_totals.csv",
+        totals.drop(columns=["Decision ms/tick"], errors="ignore"),
+        index=False,
+    )
     atomic_write_csv(out_dir / "compare_paired.csv", paired, index=False)
     chart = compare_bars_png(runs) if plots else None
     if chart is not None:
