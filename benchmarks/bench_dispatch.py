@@ -65,7 +65,7 @@ def main() -> None:
     parser.add_argument("--robots", default="2,20,200")
     args = parser.parse_args()
     print(
-        f"{'dispatcher':<22} {'robots':>6} {'mean ms':>9} {'p99 ms':>9} {'ticks':>6} {'orders':>7}"
+        f"{'dispatcher':<34} {'robots':>6} {'mean ms':>9} {'p99 ms':>9} {'ticks':>6} {'orders':>7}"
     )
     for robots in [int(r) for r in args.robots.split(",")]:
         scenario = scaled(robots, args.steps)
@@ -76,7 +76,7 @@ def main() -> None:
             result = engine.run()
             ms = 1000.0 * np.asarray(timed.samples)
             print(
-                f"{spec:<22} {robots:>6} {ms.mean():>9.3f} {np.percentile(ms, 99):>9.3f} "
+                f"{spec:<34} {robots:>6} {ms.mean():>9.3f} {np.percentile(ms, 99):>9.3f} "
                 f"{len(ms):>6} {int(result.fulfilled.sum()):>7}"
             )
 
