@@ -27,6 +27,7 @@ first), and the order becomes its next task.
 
 from __future__ import annotations
 
+import abc
 from typing import ClassVar
 
 import numpy as np
@@ -38,6 +39,7 @@ from whsim.world import NO_ORDER, WorldView
 __all__ = [
     "Asnas",
     "AsnasSwap",
+    "MatrixDispatcher",
     "asnas_columns",
     "assignment_costs",
     "greedy_assign",
@@ -162,7 +164,45 @@ def asnas_columns(cost: np.ndarray, swap: bool) -> np.ndarray:
     return columns
 
 
-class Asnas:
+class MatrixDispatcher(abc.ABC):
+    """Base of the dispatchers that re-plan every tick from the cost matrix.
+
+    Each tick it builds :func:`assignment_costs` over the waiting orders and
+    asks :meth:`columns` for the order column of each robot. Stateless
+    between ticks, so a robot may be reassigned on its way.
+
+    Args:
+        chaining: Let a loaded robot be assigned its next order, costed
+            through the entrance where it drops off.
+    """
+
+    needs_every_tick: ClassVar[bool] = False
+
+    def __init__(self, chaining: bool = False) -> None:
+        self.chaining = chaining
+
+    def reset(  # noqa: B027 - deliberately empty: stateless between days too
+        self, view: WorldView, rng: np.random.Generator, context: PolicyContext
+    ) -> None:
+        """Nothing to prepare: the assignment is recomputed every tick."""
+
+    @abc.abstractmethod
+    def columns(self, cost: np.ndarray) -> np.ndarray:
+        """The column (order) of each robot, or -1: each dispatcher's own rule."""
+
+    def assign(self, view: WorldView) -> np.ndarray:
+        """Recompute the whole assignment from the current state."""
+        orders = view.waiting_orders()
+        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
+        if len(orders) == 0:
+            return out
+        columns = self.columns(assignment_costs(view, orders, self.chaining))
+        has = columns >= 0
+        out[has] = orders[columns[has]]
+        return out
+
+
+class Asnas(MatrixDispatcher):
     """ASNAS without swap: each robot in id order takes its closest order (seed 000).
 
     Args:
@@ -171,25 +211,11 @@ class Asnas:
     """
 
     name: ClassVar[str] = "asnas"
-    needs_every_tick: ClassVar[bool] = False
     swap: ClassVar[bool] = False
 
-    def __init__(self, chaining: bool = False) -> None:
-        self.chaining = chaining
-
-    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
-        """Nothing to prepare: ASNAS is stateless between ticks."""
-
-    def assign(self, view: WorldView) -> np.ndarray:
-        """Recompute the whole assignment from the current state."""
-        orders = view.waiting_orders()
-        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
-        if len(orders) == 0:
-            return out
-        columns = asnas_columns(assignment_costs(view, orders, self.chaining), self.swap)
-        has = columns >= 0
-        out[has] = orders[columns[has]]
-        return out
+    def columns(self, cost: np.ndarray) -> np.ndarray:
+        """Steps 1-2 (and 3-4 with swap) of ASNAS."""
+        return asnas_columns(cost, self.swap)
 
 
 class AsnasSwap(Asnas):

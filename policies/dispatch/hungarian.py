@@ -27,10 +27,8 @@ from typing import ClassVar
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from policies.base import PolicyContext
-from policies.dispatch.asnas import assignment_costs
+from policies.dispatch.asnas import MatrixDispatcher
 from whsim.layout import UNREACHABLE
-from whsim.world import NO_ORDER, WorldView
 
 __all__ = ["Hungarian", "optimal_columns"]
 
@@ -113,7 +111,7 @@ def optimal_columns(cost: np.ndarray) -> np.ndarray:
     return out
 
 
-class Hungarian:
+class Hungarian(MatrixDispatcher):
     """Optimal assignment of robots to orders at least total distance, re-planned every tick.
 
     Args:
@@ -129,21 +127,7 @@ class Hungarian:
     """
 
     name: ClassVar[str] = "hungarian"
-    needs_every_tick: ClassVar[bool] = False
 
-    def __init__(self, chaining: bool = False) -> None:
-        self.chaining = chaining
-
-    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
-        """Nothing to prepare: the assignment is recomputed every tick."""
-
-    def assign(self, view: WorldView) -> np.ndarray:
-        """Recompute the whole assignment from the current state."""
-        orders = view.waiting_orders()
-        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
-        if len(orders) == 0:
-            return out
-        columns = optimal_columns(assignment_costs(view, orders, self.chaining))
-        has = columns >= 0
-        out[has] = orders[columns[has]]
-        return out
+    def columns(self, cost: np.ndarray) -> np.ndarray:
+        """The optimal assignment (see :func:`optimal_columns`)."""
+        return optimal_columns(cost)
