@@ -10,6 +10,7 @@ orders are conserved.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import (
@@ -162,12 +163,8 @@ class WorldMachine(RuleBasedStateMachine):
         old = self.w.view.robot_order.copy()
         bad = np.full(self.w.n_robots, NO_ORDER)
         bad[:2] = oid
-        try:
+        with pytest.raises(ValueError, match="only one robot"):
             self.w.assign(bad)
-        except ValueError:
-            pass
-        else:
-            raise AssertionError("an order was given to two robots")
         assert np.array_equal(self.w.view.robot_order, old)
 
     @precondition(lambda self: self.w.n_orders > self.w.n_waiting)
@@ -179,12 +176,8 @@ class WorldMachine(RuleBasedStateMachine):
         old = self.w.view.robot_order.copy()
         bad = old.copy()
         bad[data.draw(st.integers(0, self.w.n_robots - 1))] = oid
-        try:
+        with pytest.raises(ValueError, match="only waiting orders"):
             self.w.assign(bad)
-        except ValueError:
-            pass
-        else:
-            raise AssertionError(f"order {oid} ({OrderStatus(status[oid]).name}) was assigned")
         assert np.array_equal(self.w.view.robot_order, old)
 
     @rule(data=st.data())
