@@ -1,0 +1,36 @@
+"""Gymnasium environments built on the whsim world (and the goal-conditioned BitFlip).
+
+Importing this package registers the ids:
+
+* ``whsim/GridNav-v0``: :class:`~whsim.envs.gridnav.GridNavEnv` (kwargs
+  ``layout``, ``obs``, ``reward``, ``humans``, ``sensor_fault``,
+  ``max_steps``, ``stay``, ``start``, ``goal``, ...).
+* ``whsim/BitFlip-v0``: :class:`~whsim.envs.bitflip.BitFlipEnv` (kwarg ``n``).
+
+Without the import, ``gymnasium.make("whsim.envs:whsim/GridNav-v0")`` imports
+it first.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from whsim.envs.bitflip import BitFlipEnv
+from whsim.envs.gridnav import GridNavEnv
+
+__all__ = ["ENV_IDS", "BitFlipEnv", "GridNavEnv", "register_envs"]
+
+ENV_IDS = {
+    "whsim/GridNav-v0": "whsim.envs.gridnav:GridNavEnv",
+    "whsim/BitFlip-v0": "whsim.envs.bitflip:BitFlipEnv",
+}
+
+
+def register_envs() -> None:
+    """Register the whsim env ids with Gymnasium; a no-op for ids already there."""
+    for env_id, entry_point in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(env_id, entry_point=entry_point)
+
+
+register_envs()
