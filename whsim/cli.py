@@ -394,12 +394,13 @@ def _split_global_flags(argv: list[str]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``whsim`` console script."""
-    import click
+    # Typer >= 0.29 carries its own copy of click, with these exception types.
+    from typer.exceptions import Abort, Exit, TyperException
 
     args = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
     try:
         code = app(args=args, prog_name="whsim", standalone_mode=False)
-        # Without standalone mode click returns typer.Exit's code instead of exiting.
+        # Without standalone mode Typer returns typer.Exit's code instead of exiting.
         if isinstance(code, int) and code:
             sys.exit(code)
     except WhsimError as exc:
@@ -412,14 +413,18 @@ def main(argv: list[str] | None = None) -> None:
                 highlight=False,
             )
         sys.exit(EXIT_BAD_INPUT)
-    except click.exceptions.Exit as exc:
+    except Exit as exc:
         sys.exit(exc.exit_code)
-    except click.ClickException as exc:
+    except TyperException as exc:  # usage errors: unknown option, bad value, ...
         if OPTS.debug:
             raise
-        exc.show()
+        show = getattr(exc, "show", None)
+        if callable(show):
+            show()
+        else:
+            print(f"error: {exc.format_message()}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    except click.exceptions.Abort:
+    except Abort:
         print("interrupted", file=sys.stderr, flush=True)
         sys.exit(EXIT_INTERRUPTED)
 

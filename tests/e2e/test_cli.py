@@ -164,6 +164,13 @@ def test_bad_input_exits_2_without_traceback(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "unknown scenario 'no-such-scenario'" in proc.stderr
 
 
+def test_usage_errors_exit_2_without_traceback(tmp_path: Path) -> None:
+    for args in (["run", "--bogus"], ["run", "--days", "0"], ["frobnicate"]):
+        proc = whsim(*args, cwd=tmp_path, check=False)
+        assert proc.returncode == 2, args
+        assert "Traceback" not in proc.stderr and "Error:" in proc.stderr, args
+
+
 def test_validate_and_schema(tmp_path: Path) -> None:
     (tmp_path / "bad.yaml").write_text(
         "name: bad\nlayout:\n  grid: |\n    E..\nfleet:\n  robots: 0\n"
