@@ -183,10 +183,10 @@ class ReplayBuffer:
 
     # Hooks for subclasses that keep per-slot side data (priorities).
     def _on_add(self, index: int) -> None:
-        pass
+        """Called after a transition lands in slot ``index`` (no side data here)."""
 
     def _on_clear(self) -> None:
-        pass
+        """Called after :meth:`clear` (no side data here)."""
 
     def _check_sample(self, batch_size: int) -> None:
         if int(batch_size) < 1:
