@@ -380,11 +380,27 @@ class DQNAgent:
         Returns:
             The mean TD loss of this step's gradient steps, or None if none ran.
         """
-        cfg = self.config
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
+        return self.learn_step()
+
+    def learn_step(self) -> float | None:
+        """Count one env step, then train and update the target per the config.
+
+        :meth:`observe` is ``buffer.add`` followed by this; learners that fill
+        the buffer themselves (HER stores whole relabelled episodes) call it
+        once per env step. Gradient steps wait until the buffer holds a batch.
+
+        Returns:
+            The mean TD loss of this step's gradient steps, or None if none ran.
+        """
+        cfg = self.config
         self.num_steps += 1
         loss = None
-        if self.num_steps >= cfg.learning_starts and self.num_steps % cfg.train_freq == 0:
+        if (
+            self.num_steps >= cfg.learning_starts
+            and self.num_steps % cfg.train_freq == 0
+            and len(self.buffer) >= cfg.batch_size
+        ):
             losses = [
                 self.train_step(self.buffer.sample(cfg.batch_size))
                 for _ in range(cfg.gradient_steps)
