@@ -14,8 +14,8 @@ original transitions, and with a :class:`~policies.learning.her.HerRelabeler`
 its hindsight copies, go into the agent's replay buffer. Gradient steps and
 target updates follow the agent's :class:`~policies.learning.dqn.DQNConfig`
 per env step (``train_freq``, ``gradient_steps``, ``learning_starts``,
-``tau`` / ``target_update``), using :meth:`DQNAgent.train_step` and
-:meth:`DQNAgent.update_target`; the DQN update itself is not duplicated here.
+``tau`` / ``target_update``) through :meth:`DQNAgent.learn_step`; the DQN
+update itself is not duplicated here.
 During an episode the agent trains on the episodes already stored (the
 current one enters the buffer only once its relabels are known).
 
