@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gymnasium as gym
 import numpy as np
@@ -27,7 +27,7 @@ import torch
 from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback
 
-from policies.learning.dqn import DQNAgent, DQNConfig, evaluate
+from policies.learning.dqn import CARTPOLE_CONFIG, DQNAgent, evaluate
 
 ENV_ID = "CartPole-v1"
 EVAL_EPISODES = 10
@@ -102,23 +102,7 @@ class EvalCallback(BaseCallback):
 
 
 def run_ours(steps: int, seed: int, tracker: Tracker) -> tuple[float, int]:
-    config = DQNConfig(
-        hidden=(64, 64),
-        lr=1e-3,
-        gamma=0.99,
-        batch_size=64,
-        buffer_size=50_000,
-        learning_starts=1_000,
-        train_freq=1,
-        gradient_steps=1,
-        target_update=500,
-        loss="huber",
-        max_grad_norm=10.0,
-        eps_start=1.0,
-        eps_end=0.05,
-        eps_fraction=0.1,
-        seed=seed,
-    )
+    config = replace(CARTPOLE_CONFIG, seed=seed)
     env, eval_env = gym.make(ENV_ID), gym.make(ENV_ID)
     agent = DQNAgent(4, 2, config)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ torch = pytest.importorskip("torch")
 gym = pytest.importorskip("gymnasium")
 
 from policies.learning.dqn import (  # noqa: E402
+    CARTPOLE_CONFIG,
     FORMAT,
     FORMAT_VERSION,
     DQNAgent,
@@ -295,23 +297,7 @@ EVAL_SEED = 1_000
 
 
 def test_dqn_solves_cartpole_within_budget():
-    config = DQNConfig(
-        hidden=(64, 64),
-        lr=1e-3,
-        gamma=0.99,
-        batch_size=64,
-        buffer_size=50_000,
-        learning_starts=1_000,
-        train_freq=1,
-        gradient_steps=1,
-        target_update=500,
-        loss="huber",
-        max_grad_norm=10.0,
-        eps_start=1.0,
-        eps_end=0.05,
-        eps_fraction=0.1,
-        seed=0,
-    )
+    config = replace(CARTPOLE_CONFIG, seed=0)
     env, eval_env = gym.make("CartPole-v1"), gym.make("CartPole-v1")
     agent = DQNAgent(4, 2, config)
     evals: list[tuple[int, float]] = []

@@ -57,6 +57,7 @@ from policies.learning.schedules import Linear
 from whsim.errors import ModelFileError
 
 __all__ = [
+    "CARTPOLE_CONFIG",
     "FORMAT",
     "FORMAT_VERSION",
     "DQNAgent",
@@ -178,6 +179,27 @@ class DQNConfig:
         if unknown:
             raise ValueError(f"DQNConfig: unknown fields {unknown}")
         return cls(**dict(data))
+
+
+CARTPOLE_CONFIG = DQNConfig(
+    hidden=(64, 64),
+    lr=1e-3,
+    gamma=0.99,
+    batch_size=64,
+    buffer_size=50_000,
+    learning_starts=1_000,
+    train_freq=1,
+    gradient_steps=1,
+    target_update=500,
+    loss="huber",
+    max_grad_norm=10.0,
+    eps_start=1.0,
+    eps_end=0.05,
+    eps_fraction=0.1,
+    seed=0,
+)
+"""The CartPole-v1 settings the CI learning test and ``bench_learning`` share
+(greedy mean >= 195 within 30k steps with seed 0); ``replace(..., seed=k)``."""
 
 
 class QNetwork(nn.Module):
