@@ -1,6 +1,7 @@
 """The ``whsim`` command line (Typer).
 
-Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``.
+Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``,
+``experiment NAME`` (see :mod:`whsim.cli_experiment`).
 Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
 ``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
 on stdout). Bad input prints a one- or two-line error and exits 2; Ctrl-C
@@ -377,6 +378,15 @@ def list_policies() -> None:
             out.print(f"  {name:<{width}}  {doc}", markup=False, highlight=False)
 
 
+def _attach_experiments() -> None:
+    from whsim.cli_experiment import experiment_app
+
+    app.add_typer(experiment_app, name="experiment")
+
+
+_attach_experiments()
+
+
 # --------------------------------------------------------------------- main
 def _split_global_flags(argv: list[str]) -> list[str]:
     rest = []
@@ -399,6 +409,10 @@ def main(argv: list[str] | None = None) -> None:
 
     args = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
     try:
+        if "experiment" in args:
+            from whsim.cli_experiment import register_experiments
+
+            register_experiments()
         code = app(args=args, prog_name="whsim", standalone_mode=False)
         # Without standalone mode Typer returns typer.Exit's code instead of exiting.
         if isinstance(code, int) and code:

@@ -141,7 +141,8 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
     ``goal=None`` draws a free cell per reset, distinct from the start and
     reachable from it. A cell is given as a cell id or ``(row, col)``.
     Humans start on distinct random free cells that are not an entrance,
-    the start or the goal. All draws use ``self.np_random`` (``reset(seed=)``).
+    the start or the goal (or on ``human_start``). All draws use
+    ``self.np_random`` (``reset(seed=)``).
 
     **Episode end.** Terminated when the robot stands on the goal; truncated
     after ``max_steps`` steps.
@@ -166,6 +167,8 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         distance_bins: Four increasing bin edges for the distance sensor.
         fault_sensor: Which proximity sensor fails (0 up, 1 down, 2 left, 3 right).
         render_mode: ``None`` or ``"ansi"``.
+        human_start: Fixed start cells of the humans (one per human) instead
+            of random ones (seed 001 puts its human in the maze's centre).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi"], "render_fps": 4}
@@ -184,6 +187,7 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         distance_bins: Sequence[int] = DEFAULT_DISTANCE_BINS,
         fault_sensor: int = FAULT_SENSOR,
         render_mode: str | None = None,
+        human_start: Sequence[CellSpec] | None = None,
     ) -> None:
         if isinstance(layout, str):
             layout = Layout.from_ascii(layout, name="gridnav")
@@ -218,6 +222,17 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         self.render_mode = render_mode
         self._start_spec = start if start in (None, "random") else self._cell(start, "start")
         self._goal_spec = None if goal is None else self._cell(goal, "goal")
+        self._human_start: list[Cell] | None = None
+        if human_start is not None:
+            self._human_start = [self._cell(c, "human_start") for c in human_start]
+            if len(self._human_start) != self.n_humans:
+                raise ValueError(
+                    f"human_start names {len(self._human_start)} cells for {self.n_humans} humans"
+                )
+            if len(set(self._human_start)) != len(self._human_start):
+                raise ValueError("human_start cells must be distinct")
+            if set(self._human_start) & set(int(e) for e in layout.entrances):
+                raise ValueError("human_start cells must not be entrances")
         if isinstance(self._start_spec, int) and self._goal_spec is not None:
             if self._start_spec == self._goal_spec:
                 raise ValueError("start and goal must be different cells")
@@ -356,7 +371,14 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
                 f"{self.n_humans} humans do not fit: only {len(pool)} cells are neither "
                 "an entrance, the start nor the goal"
             )
-        humans = rng.choice(pool, size=self.n_humans, replace=False) if self.n_humans else []
+        if self._human_start is not None:
+            if {start, goal} & set(self._human_start):
+                raise ValueError("a human_start cell is the episode's start or goal")
+            humans = np.array(self._human_start, dtype=np.int64)
+        elif self.n_humans:
+            humans = rng.choice(pool, size=self.n_humans, replace=False)
+        else:
+            humans = []
         self.world = World(layout, [start], human_cells=humans)
         self.start_cell, self.goal_cell = start, goal
         self.shortest_path = layout.distance(start, goal)

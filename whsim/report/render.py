@@ -73,7 +73,16 @@ __all__ = [
     "write_run",
 ]
 
-LIBRARIES = ("numpy", "pandas", "simpy", "scipy", "matplotlib", "ortools", "torch")
+LIBRARIES = (
+    "numpy",
+    "pandas",
+    "simpy",
+    "scipy",
+    "matplotlib",
+    "ortools",
+    "torch",
+    "gymnasium",
+)
 """Distributions whose versions ``run.json`` records when they are installed."""
 
 SUMMARY_FORMATS = {
