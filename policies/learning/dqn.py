@@ -32,7 +32,6 @@ Needs the ``learn`` extra (torch, gymnasium).
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -52,6 +51,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
     ) from exc
 
 from policies.learning.her import flatten_goal_obs
+from policies.learning.logger import TrainLogger
 from policies.learning.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
 from policies.learning.schedules import Linear
 from whsim.errors import ModelFileError
@@ -74,19 +74,6 @@ FORMAT_VERSION = 1
 
 LossName = Literal["huber", "mse"]
 EpisodeCallback = Callable[["DQNAgent", dict[str, Any]], bool | None]
-
-_LOG_FIELDS = (
-    "kind",
-    "step",
-    "episode",
-    "return",
-    "length",
-    "success",
-    "td_loss",
-    "mean_q",
-    "epsilon",
-    "steps_per_sec",
-)
 
 
 @dataclass(frozen=True)
@@ -445,6 +432,7 @@ class DQNAgent:
         callback: EpisodeCallback | None = None,
         log_path: str | Path | None = None,
         log_every: int = 1_000,
+        tensorboard_dir: str | Path | None = None,
     ) -> list[dict[str, Any]]:
         """Run epsilon-greedy DQN on a Gymnasium env for ``total_steps`` env steps.
 
@@ -460,6 +448,8 @@ class DQNAgent:
             log_path: If given, a CSV with one ``kind=episode`` row per episode
                 and one ``kind=step`` row every ``log_every`` steps.
             log_every: Steps between ``kind=step`` rows.
+            tensorboard_dir: Also write the rows as TensorBoard scalars there
+                when TensorBoard is installed (:class:`~policies.learning.logger.TrainLogger`).
 
         Returns:
             One dict per finished episode: ``episode``, ``step`` (global env
@@ -486,12 +476,8 @@ class DQNAgent:
         raw, _ = env.reset(seed=self.config.seed)
         obs = flatten_obs(env.observation_space, raw)
         episodes: list[dict[str, Any]] = []
-        writer = None
-        log_file = None
-        if log_path is not None:
-            log_file = Path(log_path).open("w", newline="")  # noqa: SIM115 - closed below
-            writer = csv.DictWriter(log_file, fieldnames=_LOG_FIELDS)
-            writer.writeheader()
+        logger = TrainLogger(log_path, tensorboard_dir)
+        logging = log_path is not None or logger.tensorboard
         start = time.perf_counter()
         ep_return, ep_len = 0.0, 0
         try:
@@ -505,8 +491,10 @@ class DQNAgent:
                 ep_len += 1
                 obs = next_obs
                 sps = (t + 1) / max(time.perf_counter() - start, 1e-9)
-                if writer is not None and (t + 1) % log_every == 0:
-                    writer.writerow(self._log_row("step", t + 1, len(episodes), epsilon, sps))
+                if logging and (t + 1) % log_every == 0:
+                    logger.log(
+                        self._log_row(t + 1, len(episodes), epsilon, sps), step=t + 1, kind="step"
+                    )
                 if terminated or truncated:
                     success = info.get("is_success")
                     record = {
@@ -521,23 +509,19 @@ class DQNAgent:
                         "steps_per_sec": sps,
                     }
                     episodes.append(record)
-                    if writer is not None:
-                        writer.writerow({"kind": "episode", **record})
+                    if logging:
+                        logger.log(record, step=t + 1, kind="episode")
                     raw, _ = env.reset()
                     obs = flatten_obs(env.observation_space, raw)
                     ep_return, ep_len = 0.0, 0
                     if callback is not None and callback(self, record) is False:
                         break
         finally:
-            if log_file is not None:
-                log_file.close()
+            logger.close()
         return episodes
 
-    def _log_row(
-        self, kind: str, step: int, episode: int, epsilon: float, sps: float
-    ) -> dict[str, Any]:
+    def _log_row(self, step: int, episode: int, epsilon: float, sps: float) -> dict[str, Any]:
         return {
-            "kind": kind,
             "step": step,
             "episode": episode,
             "td_loss": self.last_loss,

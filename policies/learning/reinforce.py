@@ -30,7 +30,6 @@ Needs the ``learn`` extra (torch, gymnasium).
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
 import time
@@ -49,6 +48,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
         "policies.learning.reinforce needs torch: install whsim[learn] (pip install 'whsim[learn]')"
     ) from exc
 
+from policies.learning.logger import TrainLogger
 from whsim.errors import ModelFileError
 
 __all__ = [
@@ -453,6 +453,7 @@ class ReinforceAgent:
         epochs: int | None = None,
         callback: Callable[[dict[str, Any]], bool | None] | None = None,
         log_path: str | Path | None = None,
+        tensorboard_dir: str | Path | None = None,
     ) -> list[dict[str, Any]]:
         """Seed 002 Algorithm 1: per epoch, generate ``N`` trajectories, then update.
 
@@ -463,6 +464,8 @@ class ReinforceAgent:
             callback: Called with each epoch's stats; returning ``False``
                 stops training (the SB3 convention).
             log_path: Write the per-epoch stats to this CSV file.
+            tensorboard_dir: Also write them as TensorBoard scalars there when
+                TensorBoard is installed.
 
         Returns:
             One dict per epoch: ``epoch``, ``mean_return``, ``min_return``,
@@ -475,6 +478,23 @@ class ReinforceAgent:
         """
         n_epochs = self.config.epochs if epochs is None else int(epochs)
         history: list[dict[str, Any]] = []
+        if log_path is not None:
+            Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+        logger = TrainLogger(log_path, tensorboard_dir, fields=_LOG_FIELDS)
+        try:
+            self._train_epochs(env, n_epochs, callback, logger, history)
+        finally:
+            logger.close()
+        return history
+
+    def _train_epochs(
+        self,
+        env: Any,
+        n_epochs: int,
+        callback: Callable[[dict[str, Any]], bool | None] | None,
+        logger: TrainLogger,
+        history: list[dict[str, Any]],
+    ) -> None:
         for _ in range(n_epochs):
             start = time.perf_counter()
             batch = [self.collect(env) for _ in range(self.config.trajectories_per_epoch)]
@@ -490,11 +510,9 @@ class ReinforceAgent:
                 "success_rate": float(np.mean(flags)) if flags else None,
             }
             history.append(row)
+            logger.log(row, step=self.total_steps)
             if callback is not None and callback(row) is False:
                 break
-        if log_path is not None:
-            _write_csv(Path(log_path), history)
-        return history
 
     # -- persistence ----------------------------------------------------------
 
@@ -576,12 +594,3 @@ class ReinforceAgent:
         yield from self.policy.parameters()
         if self.value is not None:
             yield from self.value.parameters()
-
-
-def _write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=_LOG_FIELDS, extrasaction="ignore")
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in _LOG_FIELDS})

@@ -51,6 +51,9 @@ __all__ = [
 FLOAT_FORMAT = "%.4g"
 """printf format of float cells in experiment tables (the CSVs keep full precision)."""
 
+MAX_INLINE_ROWS = 60
+"""Tables longer than this are linked from the report, not printed in it."""
+
 Progress = Callable[[int, int, str], None]
 """``progress(done, total, what)``: called as an experiment advances."""
 
@@ -182,8 +185,16 @@ def write_experiment(
             name = f"{stem}.csv"
             atomic_write_csv(out / name, df, index=False)
             files.append(name)
-            md += [f"**{caption}** ([{name}]({name}))" if caption else f"[{name}]({name})", ""]
-            md += [markdown_table(df, float_format=FLOAT_FORMAT), ""]
+            link = f"**{caption}** ([{name}]({name}))" if caption else f"[{name}]({name})"
+            if len(df) > MAX_INLINE_ROWS:
+                # Long per-episode tables live in their CSV only.
+                md += [f"{link}: {len(df)} rows, in the CSV.", ""]
+                body.append(
+                    f"<p>{_esc(caption or name)}: {len(df)} rows, in "
+                    f'<a href="{_esc(name)}">{_esc(name)}</a>.</p>'
+                )
+                continue
+            md += [link, "", markdown_table(df, float_format=FLOAT_FORMAT), ""]
             body.append(html_table(df, float_format=FLOAT_FORMAT, caption=caption))
         for stem, png, caption in section.figures:
             name = f"{stem}.png"

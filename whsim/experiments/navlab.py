@@ -85,7 +85,8 @@ def make_env(
     sensor_fault: float = 0.0,
     max_steps: int = 1000,
     stay: bool = False,
-    human_start: tuple[int, int] | None = None,
+    human_start: Sequence[tuple[int, int]] | None = None,
+    fault_sensor: int = 0,
 ) -> Any:
     """A sensor-state GridNav env with seed 001's reward on ``grid``, start (0,0), goal (9,9)."""
     from whsim.envs.gridnav import GridNavEnv
@@ -100,6 +101,8 @@ def make_env(
         stay=stay,
         start=START,
         goal=GOAL,
+        human_start=human_start,
+        fault_sensor=fault_sensor,
     )
 
 
