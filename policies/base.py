@@ -54,6 +54,8 @@ _BUILTIN: dict[str, dict[str, str]] = {
         "random": "policies.dispatch.random:RandomDispatcher",
     },
     "navigator": {
+        "dqn": "policies.navigation.dqn:DQNNavigator",
+        "sensor-q": "policies.navigation.sensor_q:SensorQ",
         "shortest-path": "policies.navigation.shortest_path:ShortestPath",
     },
 }

@@ -8,15 +8,17 @@ Importing this package registers the ids:
 * ``whsim/BitFlip-v0``: :class:`~whsim.envs.bitflip.BitFlipEnv` (kwarg ``n``).
 
 Without the import, ``gymnasium.make("whsim.envs:whsim/GridNav-v0")`` imports
-it first.
+it first. Without Gymnasium (the core install) the package still imports, so
+the learned navigators can use :mod:`whsim.envs.features`; the envs need the
+``learn`` extra.
 """
 
 from __future__ import annotations
 
-import gymnasium
-
-from whsim.envs.bitflip import BitFlipEnv
-from whsim.envs.gridnav import GridNavEnv
+try:
+    import gymnasium
+except ImportError:  # core install: features only
+    gymnasium = None
 
 __all__ = ["ENV_IDS", "BitFlipEnv", "GridNavEnv", "register_envs"]
 
@@ -27,10 +29,20 @@ ENV_IDS = {
 
 
 def register_envs() -> None:
-    """Register the whsim env ids with Gymnasium; a no-op for ids already there."""
+    """Register the whsim env ids with Gymnasium; a no-op for ids already there.
+
+    Raises:
+        ModuleNotFoundError: Gymnasium is not installed (``pip install 'whsim[learn]'``).
+    """
+    if gymnasium is None:
+        raise ModuleNotFoundError("the whsim envs need gymnasium: pip install 'whsim[learn]'")
     for env_id, entry_point in ENV_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(env_id, entry_point=entry_point)
 
 
-register_envs()
+if gymnasium is not None:
+    from whsim.envs.bitflip import BitFlipEnv
+    from whsim.envs.gridnav import GridNavEnv
+
+    register_envs()

@@ -17,6 +17,19 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from whsim.envs import features
+from whsim.envs.features import (
+    DEFAULT_DISTANCE_BINS,
+    DEFAULT_GOAL_SCALE,
+    DEFAULT_WINDOW,
+    N_GPS_STATES,
+    N_PROXIMITY,
+    N_SENSOR_STATES,
+    decode_gps,
+    decode_sensors,
+    encode_gps,
+    encode_sensors,
+)
 from whsim.layout import UNREACHABLE, Action, Cell, Layout
 from whsim.world import World
 
@@ -24,10 +37,13 @@ __all__ = [
     "DEFAULT_DISTANCE_BINS",
     "DEFAULT_GRID",
     "FAULT_SENSOR",
+    "N_GPS_STATES",
     "N_SENSOR_STATES",
     "SENSOR_NAMES",
     "GridNavEnv",
+    "decode_gps",
     "decode_sensors",
+    "encode_gps",
     "encode_sensors",
 ]
 
@@ -46,49 +62,22 @@ E.....#...
 """The default floor: a 10 x 10 maze of corridors, 67 free cells, all connected;
 entrance (the default start) top-left."""
 
-DEFAULT_DISTANCE_BINS: tuple[int, ...] = (2, 4, 7, 11)
-"""Edges of the 5 distance-to-goal bins: bin ``k`` holds ``edges[k-1] <= d < edges[k]``,
-so ``d`` in 0-1, 2-3, 4-6, 7-10 and 11+ (Manhattan distance, a radar's reading
-without direction). Seed 001 names 5 bins but not their edges; these are ours."""
-
 SENSOR_NAMES = ("up", "down", "left", "right")
 """The four proximity sensors, in the order of the sensor tuple."""
 
 FAULT_SENSOR = 0
 """The proximity sensor that fails by default (index into :data:`SENSOR_NAMES`: up)."""
 
-N_PROXIMITY = 3
-N_SENSOR_STATES = 5 * N_PROXIMITY**4
-"""Size of the sensor observation space: 5 distance bins x 3^4 proximity values = 405."""
+_MOVES = features.MOVES
 
-_MOVES = (Action.UP, Action.DOWN, Action.LEFT, Action.RIGHT)
-_RADIX = np.array([N_PROXIMITY**4, N_PROXIMITY**3, N_PROXIMITY**2, N_PROXIMITY, 1])
-
-ObsMode = Literal["sensor", "grid"]
+ObsMode = Literal["sensor", "sensor-gps", "grid", "local"]
 RewardPreset = Literal["sensor-q", "hospital"]
 CellSpec = Cell | tuple[int, int]
 GridNavObs = int | np.ndarray
-"""A sensor index (``obs="sensor"``) or a flattened float32 grid (``obs="grid"``)."""
+"""A state index (``obs="sensor"`` / ``"sensor-gps"``) or a float32 vector
+(``obs="grid"`` / ``"local"``)."""
 
-
-def encode_sensors(sensors: Sequence[int]) -> int:
-    """Index of a sensor tuple ``(distance_bin, up, down, left, right)`` in ``0..404``.
-
-    Mixed radix, distance bin most significant: ``bin * 81 + up * 27 + down * 9
-    + left * 3 + right``. :func:`decode_sensors` inverts it.
-    """
-    return int(np.dot(np.asarray(sensors, dtype=np.int64), _RADIX))
-
-
-def decode_sensors(index: int) -> tuple[int, int, int, int, int]:
-    """The sensor tuple ``(distance_bin, up, down, left, right)`` of an index."""
-    if not 0 <= index < N_SENSOR_STATES:
-        raise ValueError(f"sensor index must be in 0..{N_SENSOR_STATES - 1}, got {index}")
-    bin_, rest = divmod(int(index), N_PROXIMITY**4)
-    up, rest = divmod(rest, N_PROXIMITY**3)
-    down, rest = divmod(rest, N_PROXIMITY**2)
-    left, right = divmod(rest, N_PROXIMITY)
-    return bin_, up, down, left, right
+_OBS_MODES = ("sensor", "sensor-gps", "grid", "local")
 
 
 class GridNavEnv(gym.Env[GridNavObs, int]):
@@ -120,9 +109,23 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
       more cells away. Sensor fault: with probability ``sensor_fault`` per
       observation, sensor ``fault_sensor`` (default 0, the *up* sensor)
       reads a uniformly random value in {0, 1, 2}; the others are exact.
+    * ``obs="sensor-gps"``: ``Discrete(3240)``, the index
+      (:func:`~whsim.envs.features.encode_gps`) of the sensor tuple plus the
+      goal's compass direction 0..7 (N, NE, E, SE, S, SW, W, NW; seed 001's
+      GPS), ``(distance_bin, up, down, left, right, direction)``, also in
+      ``info["sensors"]``; the sensor fault works as in ``"sensor"``.
     * ``obs="grid"``: ``Box(0, 1, (4 * rows * cols,), float32)``, four
       ``rows x cols`` planes flattened in C order: obstacles (blocked
       cells), robot, goal, humans (all zero without humans).
+    * ``obs="local"``: ``Box(-1, 1, (2 * window**2 + 2,), float32)``, the
+      egocentric window of static blocked squares and of humans around the
+      robot plus the clipped, scaled goal offset
+      (:class:`~whsim.envs.features.LocalObs`).
+
+    All observations come from :mod:`whsim.envs.features`, the functions the
+    learned fleet navigators call, so a model trained here reads the same
+    features in the SimPy engine. Humans are this env's only dynamic
+    obstacles.
 
     **Reward.**
 
@@ -156,7 +159,7 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
     Args:
         layout: A :class:`~whsim.layout.Layout` or an ASCII grid for
             :meth:`Layout.from_ascii` (it needs an entrance ``E``).
-        obs: ``"sensor"`` or ``"grid"``.
+        obs: ``"sensor"``, ``"sensor-gps"``, ``"grid"`` or ``"local"``.
         reward: ``"sensor-q"`` or ``"hospital"``.
         humans: Number of humans walking at random.
         sensor_fault: Probability that the faulty sensor reads at random.
@@ -169,6 +172,8 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         render_mode: ``None`` or ``"ansi"``.
         human_start: Fixed start cells of the humans (one per human) instead
             of random ones (seed 001 puts its human in the maze's centre).
+        window: Side of the ``"local"`` window (odd).
+        goal_scale: Squares that map the ``"local"`` goal offset to 1.0.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["ansi"], "render_fps": 4}
@@ -188,12 +193,14 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         fault_sensor: int = FAULT_SENSOR,
         render_mode: str | None = None,
         human_start: Sequence[CellSpec] | None = None,
+        window: int = DEFAULT_WINDOW,
+        goal_scale: float = DEFAULT_GOAL_SCALE,
     ) -> None:
         if isinstance(layout, str):
             layout = Layout.from_ascii(layout, name="gridnav")
         self.layout = layout
-        if obs not in ("sensor", "grid"):
-            raise ValueError(f"obs must be 'sensor' or 'grid', got {obs!r}")
+        if obs not in _OBS_MODES:
+            raise ValueError(f"obs must be one of {', '.join(_OBS_MODES)}, got {obs!r}")
         if reward not in ("sensor-q", "hospital"):
             raise ValueError(f"reward must be 'sensor-q' or 'hospital', got {reward!r}")
         if not 0.0 <= sensor_fault <= 1.0:
@@ -243,8 +250,16 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
         self._actions = np.array(list(Action) if self.stay else list(_MOVES), dtype=np.int64)
         self.action_space = spaces.Discrete(len(self._actions))
         rows, cols = layout.shape
+        self.local_obs: features.LocalObs | None = None
+        self._reader = features.SensorReader(layout, bins)
+        self._no_obstacles = features.obstacle_mask(layout)
         if obs == "sensor":
             self.observation_space = spaces.Discrete(N_SENSOR_STATES)
+        elif obs == "sensor-gps":
+            self.observation_space = spaces.Discrete(N_GPS_STATES)
+        elif obs == "local":
+            self.local_obs = features.LocalObs(layout, window, goal_scale)
+            self.observation_space = spaces.Box(-1.0, 1.0, (self.local_obs.dim,), dtype=np.float32)
         else:
             self.observation_space = spaces.Box(0.0, 1.0, (4 * rows * cols,), dtype=np.float32)
         self._manhattan_rc = layout.coords  # (n_cells, 2)
@@ -284,27 +299,23 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
     def _manhattan(self, a: Cell, b: Cell) -> int:
         return int(np.abs(self._manhattan_rc[a] - self._manhattan_rc[b]).sum())
 
+    def obstacles(self) -> np.ndarray:
+        """The padded obstacle mask of :mod:`whsim.envs.features` (humans)."""
+        if not self.n_humans:
+            return self._no_obstacles
+        return features.obstacle_mask(self.layout, self._world().view.human_at)
+
     def proximity(self) -> tuple[int, int, int, int]:
         """True proximity readings (up, down, left, right): 0, 1 or 2 (see class docs)."""
-        nb = self.layout.neighbors
-        human_at = self._world().view.human_at
-        here = self.robot_cell
-        out = []
-        for move in _MOVES:
-            reading, cell = 0, here
-            while reading < 2:
-                cell = int(nb[cell, move])
-                if cell < 0 or human_at[cell]:
-                    break
-                reading += 1
-            out.append(reading)
-        return out[0], out[1], out[2], out[3]
+        return self._reader.proximity(self.obstacles(), self.robot_cell)
 
     def sensors(self) -> tuple[int, int, int, int, int]:
         """True sensor tuple ``(distance_bin, up, down, left, right)``."""
-        d = self._manhattan(self.robot_cell, self.goal_cell)
-        bin_ = int(np.searchsorted(self.distance_bins, d, side="right"))
-        return (bin_, *self.proximity())
+        return self._reader.sensors(self.obstacles(), self.robot_cell, self.goal_cell)
+
+    def direction(self) -> int:
+        """The goal's compass direction 0..7 (GPS; see :mod:`whsim.envs.features`)."""
+        return int(features.direction(self.layout, self.robot_cell, self.goal_cell)[0])
 
     def _observe(self) -> tuple[GridNavObs, dict[str, Any]]:
         cell = self.robot_cell
@@ -314,15 +325,22 @@ class GridNavEnv(gym.Env[GridNavObs, int]):
             "distance": self._manhattan(cell, self.goal_cell),
             "shortest_path": self.shortest_path,
         }
-        if self.obs_mode == "sensor":
-            true = self.sensors()
+        if self.obs_mode in ("sensor", "sensor-gps"):
+            true: tuple[int, ...] = self.sensors()
+            if self.obs_mode == "sensor-gps":
+                true = (*true, self.direction())
             seen = list(true)
             if self.sensor_fault > 0.0 and self.np_random.random() < self.sensor_fault:
                 seen[1 + self.fault_sensor] = int(self.np_random.integers(N_PROXIMITY))
             self.sensors_observed = tuple(seen)
             info["sensors"] = true
             info["sensors_observed"] = self.sensors_observed
-            return encode_sensors(seen), info
+            if self.obs_mode == "sensor-gps":
+                return int(encode_gps(seen)), info
+            return int(encode_sensors(seen)), info
+        if self.local_obs is not None:
+            obs = self.local_obs(self.obstacles(), [cell], [self.goal_cell])[0]
+            return obs, info
         return self._grid_obs(), info
 
     def _grid_obs(self) -> np.ndarray:

@@ -99,11 +99,12 @@ def run(config: NavSensorQConfig, progress: Progress) -> ExperimentReport:
         (("sparse Q + stay", variants[1][2]),) if cfg.stay_variant else ()
     ):
         mean_steps = curves.steps.mean(axis=0)
+        median_steps = np.median(curves.steps, axis=0)
         perf_rows.append(
             {
                 "method": label,
                 "first_episode_steps": float(mean_steps[0]),
-                "settles_at_episode": settle_episode(mean_steps, shortest, 0.5),
+                "settles_at_episode": settle_episode(median_steps, shortest, 0.5),
                 **tail_stats(curves.steps, shortest, tail),
                 "success_rate_tail": float(curves.success[:, -tail:].mean()),
                 "seconds": curves.seconds,
@@ -171,7 +172,11 @@ def run(config: NavSensorQConfig, progress: Progress) -> ExperimentReport:
     )
 
     steps_fig = curves_figure(
-        [("Q (dense)", dense.steps.mean(axis=0)), ("sparse Q", sparse.steps.mean(axis=0))],
+        [
+            ("Q (dense), mean", dense.steps.mean(axis=0)),
+            ("sparse Q, mean", sparse.steps.mean(axis=0)),
+            ("sparse Q, median", np.median(sparse.steps, axis=0)),
+        ],
         ylabel=f"steps to goal (mean of {cfg.runs} runs)",
         title="Q-learning vs sparse Q-learning, static maze (seed 001 Fig. 3a/3b)",
         reference=shortest,
@@ -222,8 +227,10 @@ def run(config: NavSensorQConfig, progress: Progress) -> ExperimentReport:
         ),
         Section(
             "Learning (Figures 3a, 3b)",
-            "Steps are the mean over runs per episode; 'settles at' is the first episode from "
-            "which the rolling-10 mean stays within 1.5x the shortest path; the tail columns are "
+            "Steps are the mean over runs per episode (the figure also shows the median, which "
+            "the rare episodes caught in a two-state loop until epsilon breaks it do not move); "
+            "'settles at' is the first episode from which the rolling-10 median over runs stays "
+            "within 1.5x the shortest path; the tail columns are "
             f"over the last {tail} episodes (spikes: episodes longer than twice the shortest "
             "path).",
             tables=[
@@ -261,8 +268,8 @@ def run(config: NavSensorQConfig, progress: Progress) -> ExperimentReport:
 
 def _settle_text(row: dict[str, Any], shortest: int) -> str:
     ep = row["settles_at_episode"]
-    where = f"settles at episode {ep}" if ep is not None else "does not settle"
-    return f"{where}; {row['steps_tail']:.1f} steps over the tail (shortest {shortest})"
+    where = f"median settles at episode {ep}" if ep is not None else "median does not settle"
+    return f"{where}; mean {row['steps_tail']:.1f} steps over the tail (shortest {shortest})"
 
 
 EXPERIMENT = Experiment(

@@ -157,6 +157,7 @@ class TabularCurves:
                 "episode": episodes,
                 "steps_mean": self.steps.mean(axis=0),
                 "steps_sd": self.steps.std(axis=0),
+                "steps_median": np.median(self.steps, axis=0),
                 "return_mean": self.returns.mean(axis=0),
                 "collisions_mean": self.collisions.mean(axis=0),
                 "success_rate": self.success.mean(axis=0),
