@@ -38,8 +38,8 @@ class CartpoleSensitivityConfig:
     eps_fractions: tuple[float, ...] = option(
         (0.1, 0.5), "Epsilon-decay fractions of the grid (decay over fraction x total steps)."
     )
-    total_steps: int = option(30_000, "Env-step budget of every cell.")
-    eval_every: int = option(5_000, "Env steps between greedy evaluations.")
+    total_steps: int = option(50_000, "Env-step budget of every cell.")
+    eval_every: int = option(2_500, "Env steps between greedy evaluations.")
     eval_episodes: int = option(10, "Greedy episodes per evaluation.")
     solved: float = option(195.0, "First evaluation level reported (classic CartPole 'solved').")
     target: float = option(475.0, "Second level (CartPole-v1's reward threshold).")
@@ -169,10 +169,14 @@ def run(config: CartpoleSensitivityConfig, progress: Progress) -> ExperimentRepo
         table.columns = [f"eps decay {c:g}" for c in table.columns]
         return table.reset_index()
 
+    # best: highest greedy mean, then the earliest to the target, then to "solved"
     best = perf.sort_values(
-        ["best_eval_mean", "first_step_eval_ge_solved"], ascending=[False, True]
+        ["best_eval_mean", "first_step_eval_ge_target", "first_step_eval_ge_solved"],
+        ascending=[False, True, True],
+        na_position="last",
     ).iloc[0]
     worst = perf.sort_values("best_eval_mean").iloc[0]
+    spread = float(best["best_eval_mean"] - worst["best_eval_mean"])
     n_solved = int(perf["first_step_eval_ge_solved"].notna().sum())
     n_target = int(perf["first_step_eval_ge_target"].notna().sum())
     seed_vs = pd.DataFrame(
@@ -206,9 +210,15 @@ def run(config: CartpoleSensitivityConfig, progress: Progress) -> ExperimentRepo
         f"{_text(best['first_step_eval_ge_solved'])}, >= {cfg.target:g} at step "
         f"{_text(best['first_step_eval_ge_target'])}); worst: "
         f"{_cell_label(worst['lr'], worst['eps_fraction'])} (best greedy mean "
-        f"{worst['best_eval_mean']:.0f}). As seed 000 says, the same algorithm on the same "
-        "seed trains well or poorly depending on these two settings; one seed per cell, so "
-        "differences between neighbouring cells are partly seed noise."
+        f"{worst['best_eval_mean']:.0f}). "
+        + (
+            "As seed 000 says, the same algorithm on the same seed trains well or poorly "
+            "depending on these two settings"
+            if spread >= 0.5 * cfg.solved
+            else "Unlike seed 000's good-vs-poor pair, the grid's best greedy means are close"
+        )
+        + f" (spread of best greedy means {spread:.0f}); one seed per cell, so differences "
+        "between neighbouring cells are partly seed noise."
     )
     sections = [
         Section(
@@ -327,8 +337,8 @@ EXPERIMENT = Experiment(
     quick={
         "lrs": (1e-3, 4e-3),
         "eps_fractions": (0.1,),
-        "total_steps": 4_000,
-        "eval_every": 2_000,
+        "total_steps": 3_000,
+        "eval_every": 1_500,
         "eval_episodes": 3,
     },
 )

@@ -14,6 +14,11 @@ widths or step limit; ours are in the config and the report. Epsilon decays
 linearly per env step (the toolkit's schedule) over ``eps_decay_steps``;
 the observation is GridNav's four 10 x 10 planes (obstacles, robot, goal,
 humans), i.e. the robot position, obstacles and goal as the seed describes.
+
+Tuning (documented, not hidden): the first full run used the MSE loss (seed
+003 III.B's squared Bellman error); after epsilon reached its floor, success
+collapsed for ~50-100 episodes before recovering, so the default is the Huber
+loss (squared below |TD error| 1, linear above). ``--loss mse`` reruns it.
 """
 
 from __future__ import annotations
@@ -98,7 +103,11 @@ class HospitalDQNConfig:
     buffer_size: int = option(20_000, "Replay capacity (seed 003: 20k).")
     learning_starts: int = option(500, "Env steps stored before the first gradient step.")
     tau: float = option(0.01, "Soft target-update rate per env step (seed 003: soft updates).")
-    loss: str = option("mse", "TD loss: mse (seed 003's squared Bellman error) or huber.")
+    loss: str = option(
+        "huber",
+        "TD loss: huber (squared Bellman error below |TD| 1, linear above) or mse "
+        "(seed 003 III.B's squared Bellman error).",
+    )
     eps_start: float = option(1.0, "Epsilon at the first step.")
     eps_end: float = option(0.01, "Epsilon after the decay.")
     eps_decay_steps: int = option(3_000, "Env steps of the linear epsilon decay.")
@@ -153,6 +162,28 @@ def _first_at_or_above(curve: np.ndarray, level: float) -> int | None:
     """First 1-based episode where ``curve`` exceeds ``level``; None if never."""
     hit = np.flatnonzero(np.asarray(curve) > level)
     return int(hit[0]) + 1 if len(hit) else None
+
+
+def _stays_above_from(curve: np.ndarray, level: float) -> int | None:
+    """First 1-based episode from which ``curve`` stays above ``level`` to the end."""
+    below = np.flatnonzero(np.asarray(curve) <= level)
+    if len(below) == 0:
+        return 1 if len(curve) else None
+    return int(below[-1]) + 2 if below[-1] + 1 < len(curve) else None
+
+
+def _first_full(frame: pd.DataFrame, cfg: HospitalDQNConfig) -> int | None:
+    """First episode whose full-window rolling success exceeds the target."""
+    full = frame["rolling_success"].to_numpy()[cfg.window - 1 :]
+    first = _first_at_or_above(full, cfg.target_success)
+    return None if first is None else first + cfg.window - 1
+
+
+def _sustained(frame: pd.DataFrame, cfg: HospitalDQNConfig) -> int | None:
+    """First episode from which the full-window rolling success stays above the target."""
+    full = frame["rolling_success"].to_numpy()[cfg.window - 1 :]
+    first = _stays_above_from(full, cfg.target_success)
+    return None if first is None else first + cfg.window - 1
 
 
 def _zero_from(collisions: np.ndarray, window: int) -> int | None:
@@ -277,11 +308,8 @@ def run(config: HospitalDQNConfig, progress: Progress) -> ExperimentReport:
             {
                 "variant": _LABELS[name],
                 "episodes": len(frame),
-                "first_rolling_success_gt_target": _first_at_or_above(
-                    frame["rolling_success"].to_numpy(), cfg.target_success
-                )
-                if len(frame) >= cfg.window
-                else None,
+                "first_rolling_success_gt_target": _first_full(frame, cfg),
+                "rolling_success_stays_above_from": _sustained(frame, cfg),
                 "avg_success_all": float(succ.mean()),
                 "collisions_per_episode": float(frame["collisions"].mean()),
                 "collisions_last_100": float(frame["collisions"].tail(100).mean()),
@@ -320,8 +348,8 @@ def run(config: HospitalDQNConfig, progress: Progress) -> ExperimentReport:
             for r in rows
         )
         + f" Best average success: {best['variant']} ({best['avg_success_all']:.1%}; "
-        "seed 003: 95%). One training seed per variant: differences between variants "
-        "of a few episodes are within seed-to-seed noise."
+        "seed 003: 95%). One training seed per variant: small differences between the "
+        "variants are not evidence that one is better."
     )
     sections = [
         Section(
@@ -353,7 +381,11 @@ def run(config: HospitalDQNConfig, progress: Progress) -> ExperimentReport:
         Section(
             "Training and test performance",
             f"'first rolling success > target': first episode whose rolling-{cfg.window} "
-            f"success rate exceeds {cfg.target_success:.0%}. 'collision free window from': "
+            f"success rate exceeds {cfg.target_success:.0%} (full windows; early episodes "
+            "count too: with epsilon near 1 a random walk also reaches the goal within the "
+            "step limit); "
+            "'stays above from': the first episode from which it stays above the target to "
+            "the end (full windows only). 'collision free window from': "
             f"the episode ending the first run of {cfg.window} collision-free episodes (the "
             f"{cfg.window}-episode moving average of collisions reaches 0). Test columns: "
             "greedy policy after training; excess steps = test steps - BFS shortest path. "
@@ -425,7 +457,10 @@ def _seed_vs_measured(perf: pd.DataFrame, shortest: int, cfg: HospitalDQNConfig)
                 "figure": f"rolling-{cfg.window} success > {cfg.target_success:.0%}",
                 "seed 003": "by ~episode 80",
                 "measured": each(
-                    lambda r: f"episode {_text(r['first_rolling_success_gt_target'])}"
+                    lambda r: (
+                        f"first at episode {_text(r['first_rolling_success_gt_target'])}, "
+                        f"stays above from episode {_text(r['rolling_success_stays_above_from'])}"
+                    )
                 ),
             },
             {
@@ -506,7 +541,7 @@ def _fig61(frame: pd.DataFrame, label: str, cfg: HospitalDQNConfig) -> bytes:
     ax.legend(fontsize=8)
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle(label)
+    fig.suptitle(label, y=1.03)
     return figure_png(fig)
 
 
