@@ -203,14 +203,24 @@ def run(config: NavGeneralizeConfig, progress: Progress) -> ExperimentReport:
         title="New maze: total reward per trial (seed 001 Fig. 6)",
     )
     curves = pd.concat([blank.frame("blank"), experienced.frame("experienced")], ignore_index=True)
+    after_b, after_x = b[f"steps_after_{early}"], x[f"steps_after_{early}"]
+    if cfg.episodes <= early:
+        later = "no later episodes were run"
+    elif abs(after_x - after_b) <= 0.1 * after_b:
+        later = f"afterwards comparable ({after_x:.1f} vs {after_b:.1f} steps)"
+    else:
+        better = "fewer" if after_x < after_b else "more"
+        later = (
+            f"afterwards the experienced table needs {abs(1 - after_x / after_b):.0%} {better} "
+            f"steps ({after_x:.1f} vs {after_b:.1f}; seed 001: comparable)"
+        )
     summary = (
         f"A table trained {cfg.pretrain_episodes} episodes on the default maze, used unchanged "
         f"on the alternative maze, reaches the goal in {100 * zs.success_rate[0]:.0f}% of "
         f"{len(zero)} episodes. Trained further there, over the first {early} episodes it takes "
         f"{x[f'steps_first_{early}']:.0f} steps per episode against "
-        f"{b[f'steps_first_{early}']:.0f} "
-        f"for a blank table ({verdict}; seed 001: experience degraded performance); afterwards "
-        f"{x[f'steps_after_{early}']:.1f} vs {b[f'steps_after_{early}']:.1f} steps."
+        f"{b[f'steps_first_{early}']:.0f} for a blank table ({verdict}; seed 001: experience "
+        f"degraded performance); {later}."
     )
     sections = [
         Section(

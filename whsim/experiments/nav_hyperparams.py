@@ -97,9 +97,14 @@ def run(config: NavHyperparamsConfig, progress: Progress) -> ExperimentReport:
         best[param] = float(order.iloc[0]["value"])
     seed_vs = pd.DataFrame(
         [
-            {"parameter": "alpha", "seed 001": 0.1, "measured": best["alpha"]},
-            {"parameter": "gamma", "seed 001": 0.9, "measured": best["gamma"]},
-            {"parameter": "epsilon", "seed 001": 0.01, "measured": best["epsilon"]},
+            {"parameter": "alpha", "seed 001": "0.1", "measured": best["alpha"]},
+            {"parameter": "gamma", "seed 001": "0.9", "measured": best["gamma"]},
+            {
+                "parameter": "epsilon",
+                "seed 001": "0.01 (its best raw results were at 0.0; it kept 0.01 to escape "
+                "unplanned situations)",
+                "measured": best["epsilon"],
+            },
         ]
     )
     figs = []
