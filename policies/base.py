@@ -49,6 +49,11 @@ _BUILTIN: dict[str, dict[str, str]] = {
     "dispatcher": {
         "asnas": "policies.dispatch.asnas:Asnas",
         "asnas-swap": "policies.dispatch.asnas:AsnasSwap",
+        "ddqn-m1": "policies.dispatch.superagent:SuperAgentM1",
+        "ddqn-m2": "policies.dispatch.superagent:SuperAgentM2",
+        "ddqn-m3": "policies.dispatch.superagent:SuperAgentM3",
+        "ddqn-m4": "policies.dispatch.superagent:SuperAgentM4",
+        "ddqn-m5": "policies.dispatch.superagent:SuperAgentM5",
         "hungarian": "policies.dispatch.hungarian:Hungarian",
         "milp": "policies.dispatch.milp:MilpDispatcher",
         "random": "policies.dispatch.random:RandomDispatcher",
@@ -57,6 +62,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
         "dqn": "policies.navigation.dqn:DQNNavigator",
         "sensor-q": "policies.navigation.sensor_q:SensorQ",
         "shortest-path": "policies.navigation.shortest_path:ShortestPath",
+        "superagent": "policies.dispatch.superagent:SuperAgentNavigator",
     },
 }
 _GROUPS = {"dispatcher": "whsim.dispatchers", "navigator": "whsim.navigators"}

@@ -1,7 +1,8 @@
 """The ``whsim`` command line (Typer).
 
 Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``,
-``experiment NAME`` (see :mod:`whsim.cli_experiment`).
+``experiment NAME`` (see :mod:`whsim.cli_experiment`), ``train`` (see
+:mod:`whsim.cli_train`).
 Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
 ``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
 on stdout). Bad input prints a one- or two-line error and exits 2; Ctrl-C
@@ -384,7 +385,14 @@ def _attach_experiments() -> None:
     app.add_typer(experiment_app, name="experiment")
 
 
+def _attach_train() -> None:
+    from whsim.cli_train import train
+
+    app.command("train")(train)
+
+
 _attach_experiments()
+_attach_train()
 
 
 # --------------------------------------------------------------------- main

@@ -48,8 +48,10 @@ from policies.base import (
     parse_policy_spec,
     policy_params,
 )
+from policies.base import _load as _load_policy
 from whsim.bounds import orders_upper_bound
 from whsim.demand import Arrivals, assign_class_cells, draw_arrivals
+from whsim.errors import WhsimError
 from whsim.layout import Layout
 from whsim.metrics import ORDER_LOG_COLUMNS, DayResult, RunResult
 from whsim.world import OrderStatus, World
@@ -378,7 +380,17 @@ def resolve_policies(
     accepts them (so ``chaining: true`` in a scenario holds for ``asnas`` and
     ``asnas-swap`` alike, keeping comparisons fair); the spec's own pairs
     override them.
+
+    A dispatcher class may name the navigator it drives (a ``navigator``
+    class attribute, e.g. the super-agents' ``superagent``): with a dispatcher
+    given and no navigator, that navigator is used instead of the scenario's.
     """
+    if dispatcher is not None and navigator is None:
+        implied = getattr(
+            _load_policy("dispatcher", dispatcher.partition(":")[0].strip()), "navigator", None
+        )
+        if isinstance(implied, str):
+            navigator = implied
     out = []
     for kind, given, section in (
         ("dispatcher", dispatcher, scenario.dispatch),
@@ -406,7 +418,11 @@ def policy_label(
     keeps it is labelled by its dispatcher alone.
     """
     label = str(dispatcher)
-    if str(navigator) not in (DEFAULT_NAVIGATOR, default_navigator):
+    try:  # a navigator the dispatcher names itself (resolve_policies) is not shown
+        implied = getattr(_load_policy("dispatcher", dispatcher.name), "navigator", None)
+    except WhsimError:
+        implied = None
+    if str(navigator) not in (DEFAULT_NAVIGATOR, default_navigator, implied):
         label += f"+{navigator}"
     return label
 

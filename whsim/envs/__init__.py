@@ -6,6 +6,9 @@ Importing this package registers the ids:
   ``layout``, ``obs``, ``reward``, ``humans``, ``sensor_fault``,
   ``max_steps``, ``stay``, ``start``, ``goal``, ...).
 * ``whsim/BitFlip-v0``: :class:`~whsim.envs.bitflip.BitFlipEnv` (kwarg ``n``).
+* ``whsim/Dispatch-v0``: :class:`~whsim.envs.dispatch.DispatchEnv` (kwargs
+  ``scenario``, ``method``, ``episode_steps``, ``obs``, ``day``, ``seed``):
+  seed 000's super-agent moving the whole fleet through the SimPy day.
 
 Without the import, ``gymnasium.make("whsim.envs:whsim/GridNav-v0")`` imports
 it first. Without Gymnasium (the core install) the package still imports, so
@@ -20,11 +23,12 @@ try:
 except ImportError:  # core install: features only
     gymnasium = None
 
-__all__ = ["ENV_IDS", "BitFlipEnv", "GridNavEnv", "register_envs"]
+__all__ = ["ENV_IDS", "BitFlipEnv", "DispatchEnv", "GridNavEnv", "register_envs"]
 
 ENV_IDS = {
     "whsim/GridNav-v0": "whsim.envs.gridnav:GridNavEnv",
     "whsim/BitFlip-v0": "whsim.envs.bitflip:BitFlipEnv",
+    "whsim/Dispatch-v0": "whsim.envs.dispatch:DispatchEnv",
 }
 
 
@@ -43,6 +47,7 @@ def register_envs() -> None:
 
 if gymnasium is not None:
     from whsim.envs.bitflip import BitFlipEnv
+    from whsim.envs.dispatch import DispatchEnv
     from whsim.envs.gridnav import GridNavEnv
 
     register_envs()

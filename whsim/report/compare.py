@@ -84,6 +84,8 @@ _TOTAL_COLUMNS = {
     "orders_lost": "Orders lost",
     "wait_mean": "Wait (steps)",
     "utilisation": "Utilisation",
+    "blocked_steps": "Blocked steps",
+    "stalls": "Stalls",
 }
 
 _SAFE_EXTRA = set("._-+,@")
@@ -124,7 +126,8 @@ def totals_frame(runs: Sequence[RunResult], folders: Sequence[str] | None = None
     """One row per policy: days finished and the mean per day of the main figures.
 
     Columns: ``Policy``, (``Folder``), ``Days``, then the means of orders
-    arrived, fulfilled, distance, lost, wait and utilisation; ``Bound`` and
+    arrived, fulfilled, distance, lost, wait, utilisation, blocked steps and
+    stalls (what tells navigators apart); ``Bound`` and
     ``Fraction of bound`` where the summary carries ``orders_bound``; and
     ``Decision ms/tick`` (wall time in the policies, this machine).
     """

@@ -118,13 +118,21 @@ def print_compare(runs: Sequence[RunResult], console: Console, *, baseline: int 
     if not runs:
         return
     totals = totals_frame(runs).rename(columns=_SHORT)
-    totals = totals[["Policy", "Days", "Fulfilled", "Distance", "Lost", "Wait", "Util."]]
+    totals = totals[
+        ["Policy", "Days", "Fulfilled", "Distance", "Lost", "Wait", "Util.", "Blocked", "Stalls"]
+    ]
     _show(
         console,
         _frame_table(
             totals,
             "Totals per policy (mean per day)",
-            {"Days": "{:d}", "Util.": "{:.3f}", "Wait": "{:.2f}"},
+            {
+                "Days": "{:d}",
+                "Util.": "{:.3f}",
+                "Wait": "{:.2f}",
+                "Blocked": "{:.0f}",
+                "Stalls": "{:.0f}",
+            },
         ),
     )
     paired = paired_frame(runs, baseline)
@@ -156,4 +164,5 @@ _SHORT = {
     "Orders lost": "Lost",
     "Wait (steps)": "Wait",
     "Utilisation": "Util.",
+    "Blocked steps": "Blocked",
 }

@@ -1,0 +1,481 @@
+"""Double DQN with branching (one head per robot) or joint outputs: seed 000's super-agent.
+
+Seed 000, Architecture and Methods 1-5: a feed-forward network reads the
+flattened warehouse state; its output layer is either **split** (10 nodes for
+2 robots: one 5-way head per robot, Methods 1, 2, 3 and 5) or **joint** (25 =
+5**2 nodes, one per combination of moves, Method 4). Learning is the seed's
+Double DQN::
+
+    Y = R + gamma * Q_target(S', argmax_a Q_current(S', a))
+
+with the target network a hard copy of the current one every ``m`` env steps
+(``DQNConfig.target_update``).
+
+**Split output, one TD target per head.** Head ``h`` (robot ``h``) has its own
+target ``y_h = r + gamma (1 - terminated) Q_target_h(s', argmax_a
+Q_online_h(s', a))``: the shared team reward bootstraps from that robot's own
+branch (the "independent branches" choice of Tavakoli et al. 2018, Action
+Branching Architectures). The loss is the **mean** over heads of the per-head
+Huber (or MSE) losses, so its scale does not grow with the fleet. The greedy
+action is the per-head argmax. With a single head (the joint output) all of
+this is exactly plain Double DQN over ``5**n`` actions.
+
+**Bodies.** ``"mlp"``: the :class:`~policies.learning.dqn.QNetwork`-style
+ReLU MLP over the flat vector. ``"cnn"``: two 3x3 convolutions (32 channels,
+padding 1) over a ``(C, rows, cols)`` image, flattened into the MLP
+(the seed's Method 6 extension).
+
+Hyperparameters come from :class:`~policies.learning.dqn.DQNConfig`
+(``double`` is always on); replay is :class:`~policies.learning.replay.ReplayBuffer`
+with one action entry per head.
+
+**Model files.** A plain dict written with ``torch.save`` and read with
+``torch.load(weights_only=True)``: ``format`` (``"whsim.superagent"``),
+``version``, ``method``, ``whsim_version``, ``scenario``, ``seed``, ``config``, ``heads``,
+``obs`` (``"flat"`` / ``"grid"``), ``obs_schema``, ``body``, and the state
+dicts. A checkpoint adds the optimiser, the step counters and the random
+states, so training resumes where it stopped (the replay buffer is not
+saved: it refills before learning restarts). A missing, corrupt or
+incompatible file raises :class:`~whsim.errors.ModelFileError` naming the path.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from policies.learning.dqn import DQNConfig
+from policies.learning.replay import Batch, ReplayBuffer
+from policies.learning.schedules import Linear
+from whsim.errors import ModelFileError
+
+__all__ = [
+    "FORMAT",
+    "FORMAT_VERSION",
+    "SUPERAGENT_CONFIG",
+    "BranchingQNetwork",
+    "SuperAgent",
+    "double_dqn_targets",
+]
+
+FORMAT = "whsim.superagent"
+"""The ``format`` field of a super-agent model file."""
+FORMAT_VERSION = 1
+"""The model-file version this code reads and writes."""
+
+SUPERAGENT_CONFIG = DQNConfig(
+    hidden=(256, 256),
+    lr=5e-4,
+    gamma=0.99,
+    batch_size=64,
+    buffer_size=100_000,
+    learning_starts=1_000,
+    train_freq=4,
+    gradient_steps=1,
+    target_update=2_000,
+    double=True,
+    loss="huber",
+    max_grad_norm=10.0,
+    eps_start=1.0,
+    eps_end=0.05,
+    eps_fraction=0.2,
+    seed=0,
+)
+"""Defaults of ``whsim train`` (the seed gives no numbers beyond Double DQN,
+the hard target copy and ~1M steps)."""
+
+
+class BranchingQNetwork(nn.Module):
+    """A shared body with one linear Q head per action branch.
+
+    Args:
+        obs_shape: ``(D,)`` for the MLP body, ``(C, rows, cols)`` for the CNN body.
+        heads: Actions of each head (``[5, 5]`` split, ``[25]`` joint).
+        hidden: Hidden widths of the MLP (after the convolutions for ``"cnn"``).
+        body: ``"mlp"`` or ``"cnn"``.
+
+    ``forward`` returns ``(B, sum(heads))``; :meth:`split` cuts it per head.
+    """
+
+    def __init__(
+        self,
+        obs_shape: Sequence[int],
+        heads: Sequence[int],
+        hidden: Sequence[int],
+        body: str = "mlp",
+    ) -> None:
+        super().__init__()
+        self.heads = [int(h) for h in heads]
+        self.body_kind = body
+        layers: list[nn.Module] = []
+        if body == "cnn":
+            if len(obs_shape) != 3:
+                raise ValueError(f"the cnn body needs a (C, rows, cols) input, got {obs_shape}")
+            c, r, k = (int(s) for s in obs_shape)
+            layers += [
+                nn.Conv2d(c, 32, 3, padding=1),
+                nn.ReLU(),
+                nn.Conv2d(32, 32, 3, padding=1),
+                nn.ReLU(),
+                nn.Flatten(),
+            ]
+            width = 32 * r * k
+        elif body == "mlp":
+            layers.append(nn.Flatten())
+            width = int(np.prod(obs_shape))
+        else:
+            raise ValueError(f"body must be 'mlp' or 'cnn', got {body!r}")
+        for h in hidden:
+            layers += [nn.Linear(width, int(h)), nn.ReLU()]
+            width = int(h)
+        self.body = nn.Sequential(*layers)
+        self.out = nn.Linear(width, sum(self.heads))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """Q-values of every head, concatenated: ``(B, sum(heads))``."""
+        return self.out(self.body(obs))
+
+    def split(self, q: torch.Tensor) -> list[torch.Tensor]:
+        """Per-head views ``(B, heads[h])`` of a :meth:`forward` output."""
+        return list(torch.split(q, self.heads, dim=-1))
+
+
+def double_dqn_targets(
+    online_next: Sequence[torch.Tensor],
+    target_next: Sequence[torch.Tensor],
+    rewards: torch.Tensor,
+    terminated: torch.Tensor,
+    gamma: float,
+) -> torch.Tensor:
+    """Per-head Double DQN targets, shape ``(B, heads)``.
+
+    ``y[:, h] = r + gamma * (1 - terminated) * target_next[h][a*_h]`` with
+    ``a*_h = argmax online_next[h]`` (the current network selects, the target
+    network evaluates; ties to the lowest index).
+    """
+    not_done = 1.0 - terminated.float()
+    cols = []
+    for qo, qt in zip(online_next, target_next, strict=True):
+        a_star = qo.argmax(dim=1, keepdim=True)
+        cols.append(qt.gather(1, a_star).squeeze(1))
+    q_next = torch.stack(cols, dim=1)
+    return rewards.unsqueeze(1) + gamma * not_done.unsqueeze(1) * q_next
+
+
+class SuperAgent:
+    """Epsilon-greedy Double DQN over branching (split) or joint Q outputs.
+
+    Args:
+        obs_shape: Observation shape (``env.observation_space.shape``).
+        heads: Actions per head: ``[5] * n_robots`` (split) or ``[5**n_robots]`` (joint).
+        config: Hyperparameters (``double`` is forced on).
+        body: ``"mlp"`` or ``"cnn"``.
+        method: ``"m1"`` ... ``"m5"`` (recorded, and used to decode actions).
+        obs: ``"flat"`` or ``"grid"`` (recorded).
+        obs_schema: What the observation encodes (scenario, cells, robots, shape).
+
+    Actions are arrays of one index per head (a one-entry array for joint).
+    """
+
+    def __init__(
+        self,
+        obs_shape: Sequence[int],
+        heads: Sequence[int],
+        config: DQNConfig | None = None,
+        *,
+        body: str = "mlp",
+        method: str = "m1",
+        obs: str = "flat",
+        obs_schema: Mapping[str, Any] | None = None,
+    ) -> None:
+        cfg = replace(config or SUPERAGENT_CONFIG, double=True)
+        self.config = cfg
+        self.obs_shape = tuple(int(s) for s in obs_shape)
+        self.heads = [int(h) for h in heads]
+        self.body = body
+        self.method = method
+        self.obs = obs
+        self.obs_schema: dict[str, Any] = dict(obs_schema or {})
+        torch.manual_seed(cfg.seed)
+        self.online = BranchingQNetwork(self.obs_shape, self.heads, cfg.hidden, body)
+        self.target = BranchingQNetwork(self.obs_shape, self.heads, cfg.hidden, body)
+        self.target.load_state_dict(self.online.state_dict())
+        self.target.requires_grad_(False)
+        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr)
+        explore_seq, replay_seq = np.random.SeedSequence(cfg.seed).spawn(2)
+        self._explore_rng = np.random.default_rng(explore_seq)
+        self.buffer = ReplayBuffer(
+            cfg.buffer_size,
+            self.obs_shape,
+            rng=np.random.default_rng(replay_seq),
+            action_shape=(len(self.heads),),
+        )
+        self.num_steps = 0
+        self.num_updates = 0
+        self.last_loss = math.nan
+        self.last_mean_q = math.nan
+
+    # ---------------------------------------------------------------- acting
+    def numpy_policy(self) -> Any:
+        """A copy of the online MLP as numpy matrices (None for the CNN body).
+
+        For acting in the engine: one tiny forward pass per tick runs faster in
+        numpy than through torch, and never touches torch's thread pool.
+        """
+        if self.body != "mlp":
+            return None
+        layers = [m for m in self.online.body if isinstance(m, nn.Linear)] + [self.online.out]
+        return [
+            (m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().copy())
+            for m in layers
+        ]
+
+    def greedy_numpy(self, obs: np.ndarray, weights: Any) -> np.ndarray:
+        """:meth:`greedy` computed with :meth:`numpy_policy`'s matrices."""
+        z = np.asarray(obs, dtype=np.float64).reshape(-1)
+        for k, (w, b) in enumerate(weights):
+            z = z @ w + b
+            if k < len(weights) - 1:
+                np.maximum(z, 0.0, out=z)
+        out, start = [], 0
+        for h in self.heads:
+            out.append(int(np.argmax(z[start : start + h])))
+            start += h
+        return np.array(out, dtype=np.int64)
+
+    def q_values(self, obs: np.ndarray) -> list[np.ndarray]:
+        """Online Q-values of one observation, one array per head."""
+        with torch.no_grad():
+            x = torch.from_numpy(np.asarray(obs, dtype=np.float32)[None])
+            return [q[0].numpy() for q in self.online.split(self.online(x))]
+
+    def greedy(self, obs: np.ndarray) -> np.ndarray:
+        """Per-head argmax (ties to the lowest index), shape ``(heads,)``."""
+        return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
+
+    def act(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
+        """Uniform random per-head actions with probability ``epsilon``, else greedy."""
+        if self._explore_rng.random() < epsilon:
+            return np.array([self._explore_rng.integers(h) for h in self.heads], dtype=np.int64)
+        return self.greedy(obs)
+
+    def greedy_moves(self, obs: np.ndarray, weights: Any = None) -> np.ndarray:
+        """Per-robot moves of the greedy action (decodes the joint index).
+
+        ``weights`` from :meth:`numpy_policy` computes it in numpy.
+        """
+        a = self.greedy(obs) if weights is None else self.greedy_numpy(obs, weights)
+        n = int(self.obs_schema.get("n_robots", len(a)))
+        if len(self.heads) == 1 and n > 1:
+            from policies.dispatch.superagent import decode_joint
+
+            return decode_joint(int(a[0]), n)
+        return a
+
+    def epsilon_schedule(self, total_steps: int) -> Linear:
+        """Linear ``eps_start -> eps_end`` over ``eps_fraction * total_steps`` steps."""
+        cfg = self.config
+        return Linear(cfg.eps_start, cfg.eps_end, max(1, int(cfg.eps_fraction * total_steps)))
+
+    # -------------------------------------------------------------- learning
+    def td_targets(self, batch: Batch) -> torch.Tensor:
+        """The per-head Double DQN targets of a batch, ``(B, heads)``."""
+        next_obs = torch.as_tensor(np.asarray(batch.next_obs, dtype=np.float32))
+        with torch.no_grad():
+            online = self.online.split(self.online(next_obs))
+            target = self.target.split(self.target(next_obs))
+            return double_dqn_targets(
+                online,
+                target,
+                torch.as_tensor(np.asarray(batch.rewards, dtype=np.float32)),
+                torch.as_tensor(np.asarray(batch.terminated)),
+                self.config.gamma,
+            )
+
+    def train_step(self, batch: Batch) -> float:
+        """One gradient step: mean over heads of the per-head TD losses."""
+        cfg = self.config
+        obs = torch.as_tensor(np.asarray(batch.obs, dtype=np.float32))
+        actions = torch.as_tensor(np.asarray(batch.actions, dtype=np.int64))
+        y = self.td_targets(batch)
+        qs = self.online.split(self.online(obs))
+        q = torch.stack(
+            [qh.gather(1, actions[:, h : h + 1]).squeeze(1) for h, qh in enumerate(qs)], dim=1
+        )
+        loss = F.smooth_l1_loss(q, y) if cfg.loss == "huber" else F.mse_loss(q, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.max_grad_norm)
+        self.optimizer.step()
+        self.num_updates += 1
+        self.last_loss = float(loss.item())
+        self.last_mean_q = float(q.detach().mean().item())
+        return self.last_loss
+
+    def observe(
+        self,
+        obs: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_obs: np.ndarray,
+        terminated: bool,
+        truncated: bool,
+    ) -> float | None:
+        """Store a transition; train every ``train_freq`` steps; copy every ``target_update``."""
+        cfg = self.config
+        self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
+        self.num_steps += 1
+        loss = None
+        if (
+            self.num_steps >= cfg.learning_starts
+            and self.num_steps % cfg.train_freq == 0
+            and len(self.buffer) >= cfg.batch_size
+        ):
+            losses = [
+                self.train_step(self.buffer.sample(cfg.batch_size))
+                for _ in range(cfg.gradient_steps)
+            ]
+            loss = float(np.mean(losses))
+        if self.num_steps % cfg.target_update == 0:
+            self.target.load_state_dict(self.online.state_dict())
+        return loss
+
+    # ------------------------------------------------------------ persistence
+    def state(self, checkpoint: bool = False, extra: Mapping[str, Any] | None = None) -> dict:
+        """The model-file dict (with ``checkpoint``, also what resuming needs)."""
+        data: dict[str, Any] = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "method": self.method,
+            "whsim_version": _version(),
+            "scenario": str(self.obs_schema.get("scenario", "")),
+            "seed": int(self.config.seed),
+            "config": self.config.to_dict(),
+            "heads": list(self.heads),
+            "obs": self.obs,
+            "obs_shape": list(self.obs_shape),
+            "obs_schema": _plain(self.obs_schema),
+            "body": self.body,
+            "online": self.online.state_dict(),
+            "target": self.target.state_dict(),
+        }
+        if checkpoint:
+            data["optimizer"] = self.optimizer.state_dict()
+            data["num_steps"] = self.num_steps
+            data["num_updates"] = self.num_updates
+            data["explore_rng"] = _plain(self._explore_rng.bit_generator.state)
+            data["replay_rng"] = _plain(self.buffer._rng.bit_generator.state)
+            data["torch_rng"] = torch.get_rng_state()
+        if extra:
+            data["extra"] = _plain(dict(extra))
+        return data
+
+    def to_bytes(self, checkpoint: bool = False, extra: Mapping[str, Any] | None = None) -> bytes:
+        """:meth:`state` serialised with ``torch.save`` (for atomic writes)."""
+        buf = io.BytesIO()
+        torch.save(self.state(checkpoint, extra), buf)
+        return buf.getvalue()
+
+    def save(self, path: str | Path, checkpoint: bool = False) -> None:
+        """Write the model (or a checkpoint) to ``path`` atomically."""
+        from whsim.atomic import atomic_write_bytes
+
+        atomic_write_bytes(path, self.to_bytes(checkpoint))
+
+    @classmethod
+    def read(cls, path: str | Path) -> dict[str, Any]:
+        """The checked dict of a model file.
+
+        Raises:
+            ModelFileError: Missing, unreadable, foreign format or version.
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise ModelFileError(
+                f"{p}: super-agent model file not found; train one with `whsim train`"
+            )
+        try:
+            data = torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise ModelFileError(
+                f"{p}: not a readable super-agent model file ({type(exc).__name__}: {exc})"
+            ) from exc
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            got = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise ModelFileError(f"{p}: format must be {FORMAT!r}, got {got!r}")
+        if data.get("version") != FORMAT_VERSION:
+            raise ModelFileError(
+                f"{p}: format version {data.get('version')!r} is not supported (this whsim "
+                f"reads version {FORMAT_VERSION}); retrain with `whsim train`"
+            )
+        return data
+
+    @classmethod
+    def from_state(
+        cls, data: Mapping[str, Any], path: str | Path = "model", *, training: bool = True
+    ) -> SuperAgent:
+        """Rebuild an agent (and, for a checkpoint, its training state) from :meth:`state`.
+
+        ``training=False`` (acting only) allocates a one-slot replay buffer.
+        """
+        try:
+            config = DQNConfig.from_dict(data["config"])
+            if not training:
+                config = replace(config, buffer_size=1, batch_size=1, learning_starts=1)
+            agent = cls(
+                data["obs_shape"],
+                data["heads"],
+                config,
+                body=str(data["body"]),
+                method=str(data["method"]),
+                obs=str(data["obs"]),
+                obs_schema=data.get("obs_schema", {}),
+            )
+            agent.online.load_state_dict(data["online"])
+            agent.target.load_state_dict(data["target"])
+            if "optimizer" in data:
+                agent.optimizer.load_state_dict(data["optimizer"])
+                agent.num_steps = int(data["num_steps"])
+                agent.num_updates = int(data["num_updates"])
+                agent._explore_rng.bit_generator.state = dict(data["explore_rng"])
+                agent.buffer._rng.bit_generator.state = dict(data["replay_rng"])
+                torch.set_rng_state(data["torch_rng"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise ModelFileError(f"{path}: incompatible super-agent model file: {exc}") from exc
+        return agent
+
+    @classmethod
+    def load(cls, path: str | Path, *, training: bool = True) -> SuperAgent:
+        """Read a model (or checkpoint) file written by :meth:`save`."""
+        return cls.from_state(cls.read(path), path, training=training)
+
+
+def _version() -> str:
+    from whsim import __version__
+
+    return str(__version__)
+
+
+def _plain(obj: Any) -> Any:
+    """Dicts / lists / tuples of plain values (what ``weights_only`` loading accepts)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj

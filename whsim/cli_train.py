@@ -1,0 +1,499 @@
+"""``whsim train``: train seed 000's Double-DQN super-agent (methods m1 ... m5).
+
+``whsim train SCENARIO --method m1 --steps N --out DIR`` trains on
+:class:`~whsim.envs.dispatch.DispatchEnv` episodes (slices of training days,
+``--episode-steps`` ticks from the start of a day) and writes, in ``DIR``:
+
+* ``model.pt``: the trained model (``--policy ddqn-m1:model=DIR/model.pt``);
+* ``checkpoint.pt``: networks, optimiser, counters and random states,
+  written atomically every ``--checkpoint-every`` steps, at the end and on
+  Ctrl-C (exit 130); ``--resume`` continues from it up to ``--steps``
+  (the replay buffer is refilled, so a resumed run is not bit-identical to an
+  uninterrupted one);
+* ``log.csv``: :class:`~policies.learning.logger.TrainLogger` rows
+  (``kind`` step / episode / eval; TensorBoard under ``DIR/tb`` when installed);
+* ``eval.csv``: every ``--eval-every`` steps the greedy agent runs the
+  held-out days ``1..--eval-days`` in the engine (``--eval-horizon`` steps
+  each, default the scenario's whole day): orders fulfilled and distance;
+* ``report.md`` with ``learning_curve.png``: returns, evaluation orders and
+  the ``asnas-swap`` reference on the same days.
+
+Defaults: :data:`~policies.learning.branching.SUPERAGENT_CONFIG`.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from whsim.errors import WhsimError
+
+__all__ = ["TrainSettings", "evaluate_agent", "train", "train_superagent"]
+
+LOG_EXTRA = ("eval_orders", "eval_distance")
+
+
+@dataclass
+class TrainSettings:
+    """What ``whsim train`` does (one field per option)."""
+
+    scenario: str
+    method: str = "m1"
+    steps: int = 100_000
+    out: Path = Path("models/train")
+    seed: int = 0
+    resume: bool = False
+    eval_every: int = 0
+    episode_steps: int = 1_000
+    obs: str = "flat"
+    eval_days: int = 1
+    eval_horizon: int | None = None
+    checkpoint_every: int = 10_000
+    log_every: int = 1_000
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class TrainResult:
+    """What a training run produced."""
+
+    steps: int
+    episodes: list[dict[str, Any]]
+    evals: list[dict[str, Any]]
+    steps_per_sec: float
+    out: Path
+    interrupted: bool = False
+
+
+def _eval_scenario(scn: Any, horizon: int | None) -> Any:
+    return scn if horizon is None else scn.model_copy(update={"horizon": int(horizon)})
+
+
+def evaluate_agent(agent: Any, scenario: Any, days: int, horizon: int | None = None) -> dict:
+    """Greedy super-agent days ``1..days`` in the engine: mean orders and distance per day."""
+    from policies.dispatch.superagent import SuperAgentNavigator
+    from policies.dispatch.superagent import _method_class as method_class
+    from whsim.engine import DayEngine
+
+    scn = _eval_scenario(scenario, horizon)
+    days_run = []
+    for day in range(1, int(days) + 1):
+        d = method_class(agent.method).from_agent(agent)
+        days_run.append(DayEngine(scn, day, d, SuperAgentNavigator(), skip_idle=False).run())
+    return _day_means(days_run, "eval_")
+
+
+def _day_means(days: list, prefix: str) -> dict[str, float]:
+    """Mean orders and distance per day, in total and per robot (``robot_1`` ...)."""
+    fulfilled = np.mean([d.fulfilled for d in days], axis=0)
+    distance = np.mean([d.distance for d in days], axis=0)
+    out = {f"{prefix}orders": float(fulfilled.sum()), f"{prefix}distance": float(distance.sum())}
+    out[f"{prefix}pickups"] = float(np.mean([d.pickups.sum() for d in days]))
+    for i, (f, dist) in enumerate(zip(fulfilled, distance, strict=True)):
+        out[f"orders_robot_{i + 1}"] = float(f)
+        out[f"distance_robot_{i + 1}"] = float(dist)
+    return out
+
+
+def _baseline(scenario: Any, days: int, horizon: int | None) -> dict[str, float]:
+    from whsim.engine import simulate_day
+
+    scn = _eval_scenario(scenario, horizon)
+    return _day_means([simulate_day(scn, k, "asnas-swap") for k in range(1, days + 1)], "")
+
+
+def _read_rows(path: Path, upto: int) -> list[dict[str, str]]:
+    if not path.is_file():
+        return []
+    with path.open(newline="") as fh:
+        return [r for r in csv.DictReader(fh) if r.get("step") and int(r["step"]) <= upto]
+
+
+def train_superagent(
+    s: TrainSettings, progress: Callable[[int, int, float, float], None] | None = None
+) -> TrainResult:
+    """Train (or resume) a super-agent per ``s``; see the module docstring.
+
+    ``progress(step, total, steps_per_sec, recent_return)`` is called every
+    few hundred steps. On ``KeyboardInterrupt`` the checkpoint and model are
+    written, then the interrupt is re-raised with ``exc.result`` attached.
+    """
+    from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
+    from policies.learning.logger import LOG_FIELDS, TrainLogger
+    from whsim.atomic import atomic_write_bytes
+    from whsim.envs.dispatch import DispatchEnv
+    from whsim.scenario import load_scenario
+
+    if s.method not in ("m1", "m2", "m3", "m4", "m5"):
+        raise WhsimError(f"--method: must be one of m1, m2, m3, m4, m5, got {s.method!r}")
+    if s.obs not in ("flat", "grid"):
+        raise WhsimError(f"--obs: must be flat or grid, got {s.obs!r}")
+    scn = load_scenario(s.scenario)
+    out = Path(s.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / "checkpoint.pt"
+    env = DispatchEnv(scn, s.method, episode_steps=s.episode_steps, obs=s.obs)
+    space = env.action_space
+    heads = [int(n) for n in (space.nvec if hasattr(space, "nvec") else [space.n])]
+    episodes: list[dict[str, Any]] = []
+    evals: list[dict[str, Any]] = []
+    old_rows: list[dict[str, str]] = []
+    if s.resume:
+        if not ckpt_path.is_file():
+            raise WhsimError(f"--resume: {ckpt_path} not found; train without --resume first")
+        data = SuperAgent.read(ckpt_path)
+        if data.get("method") != s.method or list(data.get("heads", [])) != heads:
+            raise WhsimError(
+                f"--resume: {ckpt_path} is method {data.get('method')!r} with heads "
+                f"{data.get('heads')}; this run is {s.method!r} with {heads}"
+            )
+        agent = SuperAgent.from_state(data, ckpt_path)
+        extra = data.get("extra", {})
+        episodes = list(extra.get("episodes", []))
+        evals = list(extra.get("evals", []))
+        old_rows = _read_rows(out / "log.csv", agent.num_steps)
+    else:
+        try:
+            config = replace(SUPERAGENT_CONFIG, seed=int(s.seed), **s.overrides)
+        except (TypeError, ValueError) as exc:
+            raise WhsimError(f"train config: {exc}") from exc
+        body = "cnn" if s.obs == "grid" else "mlp"
+        agent = SuperAgent(
+            env.observation_space.shape,
+            heads,
+            config,
+            body=body,
+            method=s.method,
+            obs=s.obs,
+            obs_schema=env.obs_schema,
+        )
+    cfg = agent.config
+    eps_at = agent.epsilon_schedule(s.steps)
+    split = s.method != "m4"
+    fields = (*LOG_FIELDS, *LOG_EXTRA)
+
+    def save(final: bool = False) -> None:
+        extra = {"episodes": episodes, "evals": evals, "settings": _settings_json(s)}
+        atomic_write_bytes(ckpt_path, agent.to_bytes(checkpoint=True, extra=extra))
+        if final:
+            atomic_write_bytes(
+                out / "model.pt", agent.to_bytes(extra={"settings": extra["settings"]})
+            )
+
+    logger = TrainLogger(out / "log.csv", out / "tb", fields=fields)
+    for row in old_rows:
+        logger.log(row, step=int(row["step"]))
+    start_step = agent.num_steps
+    raw, _ = env.reset(seed=int(cfg.seed) + start_step)
+    obs = raw
+    ep_return, ep_len = 0.0, 0
+    recent: deque[float] = deque(maxlen=20)
+    recent.extend(e["return"] for e in episodes[-20:])
+    started = time.perf_counter()
+    sps = 0.0
+    interrupted = False
+    t = start_step
+    try:
+        while t < s.steps:
+            epsilon = eps_at(t)
+            action = agent.act(obs, epsilon)
+            raw, reward, terminated, truncated, info = env.step(action if split else action[0])
+            agent.observe(obs, action, float(reward), raw, terminated, truncated)
+            obs = raw
+            ep_return += float(reward)
+            ep_len += 1
+            t += 1
+            sps = (t - start_step) / max(time.perf_counter() - started, 1e-9)
+            if t % s.log_every == 0:
+                logger.log(
+                    {
+                        "step": t,
+                        "episode": len(episodes),
+                        "td_loss": agent.last_loss,
+                        "mean_q": agent.last_mean_q,
+                        "epsilon": epsilon,
+                        "steps_per_sec": sps,
+                    },
+                    step=t,
+                    kind="step",
+                )
+            if terminated or truncated:
+                record = {
+                    "episode": len(episodes),
+                    "step": t,
+                    "return": ep_return,
+                    "length": ep_len,
+                    "orders": int(info["orders"]),
+                    "td_loss": agent.last_loss,
+                    "mean_q": agent.last_mean_q,
+                    "epsilon": epsilon,
+                    "steps_per_sec": sps,
+                }
+                episodes.append(record)
+                recent.append(ep_return)
+                logger.log(record, step=t, kind="episode")
+                obs, _ = env.reset()
+                ep_return, ep_len = 0.0, 0
+            if s.eval_every and t % s.eval_every == 0:
+                ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
+                evals.append(ev)
+                logger.log(ev, step=t, kind="eval")
+            if s.checkpoint_every and t % s.checkpoint_every == 0:
+                save()
+            if progress is not None and (t % 250 == 0 or t == s.steps):
+                progress(t, s.steps, sps, float(np.mean(recent)) if recent else math.nan)
+    except KeyboardInterrupt as exc:
+        interrupted = True
+        save(final=True)
+        logger.close()
+        result = TrainResult(agent.num_steps, episodes, evals, sps, out, interrupted=True)
+        write_report(result, s, scn, agent)
+        exc.result = result  # type: ignore[attr-defined]
+        raise
+    finally:
+        if not interrupted:
+            logger.close()
+    save(final=True)
+    if (not evals or evals[-1]["step"] != t) and (s.eval_every or s.eval_days):
+        ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
+        evals.append(ev)
+        save(final=True)
+    result = TrainResult(t, episodes, evals, sps, out)
+    write_report(result, s, scn, agent)
+    return result
+
+
+def _settings_json(s: TrainSettings) -> dict[str, Any]:
+    d = {k: v for k, v in vars(s).items() if k != "overrides"}
+    d["out"] = str(d["out"])
+    d["overrides"] = dict(s.overrides)
+    return json.loads(json.dumps(d, default=str))
+
+
+def _command(s: TrainSettings) -> str:
+    parts = [f"whsim train {s.scenario} --method {s.method} --steps {s.steps}"]
+    parts.append(f"--out {s.out} --seed {s.seed} --episode-steps {s.episode_steps}")
+    parts.append(f"--obs {s.obs} --eval-every {s.eval_every} --eval-days {s.eval_days}")
+    if s.eval_horizon is not None:
+        parts.append(f"--eval-horizon {s.eval_horizon}")
+    if s.overrides:
+        parts.append(f"(config overrides {s.overrides})")
+    return " ".join(parts)
+
+
+def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) -> Path:
+    """``report.md``, ``learning_curve.png`` and ``eval.csv`` in the output folder."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+    from whsim.experiments.base import figure_png
+
+    out = result.out
+    eps = pd.DataFrame(result.episodes)
+    evs = pd.DataFrame(result.evals)
+    base = _baseline(scn, max(1, s.eval_days), s.eval_horizon) if s.eval_days else {}
+    baseline = base.get("orders", math.nan)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    if len(eps):
+        axes[0].plot(eps["step"], eps["return"], ".", alpha=0.4, label="episode")
+        roll = eps["return"].rolling(10, min_periods=1).mean()
+        axes[0].plot(eps["step"], roll, "-", label="mean of 10")
+    axes[0].set_xlabel("env step")
+    axes[0].set_ylabel("episode return")
+    axes[0].set_title(f"{scn.name} {s.method}: training return")
+    if len(eps):
+        axes[0].legend(loc="best")
+    if len(evs):
+        axes[1].plot(evs["step"], evs["eval_orders"], "o-", label=f"ddqn-{s.method} (greedy)")
+    if not math.isnan(baseline):
+        axes[1].axhline(baseline, color="k", ls="--", label="asnas-swap")
+    axes[1].set_xlabel("env step")
+    axes[1].set_ylabel("orders fulfilled per day")
+    axes[1].set_title("held-out days in the engine")
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(loc="best")
+    atomic_write_bytes(out / "learning_curve.png", figure_png(fig))
+    if len(evs):
+        atomic_write_csv(out / "eval.csv", evs, index=False)
+    horizon = s.eval_horizon or scn.horizon
+    last = evs.iloc[-1] if len(evs) else None
+    lines = [
+        f"# Training report: ddqn-{s.method} on {scn.name}",
+        "",
+        f"Command: `{_command(s)}`",
+        "",
+        "Seed 000's Double-DQN super-agent (current network selects, target network "
+        f"evaluates; hard target copy every {agent.config.target_update} steps), "
+        f"{'joint 5^n output' if s.method == 'm4' else 'split output (one 5-way head per robot)'}"
+        f", observation `{s.obs}`.",
+        "",
+        "| item | value |",
+        "| --- | --- |",
+        f"| env steps | {result.steps:,} of {s.steps:,}{' (interrupted)' if result.interrupted else ''} |",  # noqa: E501
+        f"| episodes | {len(eps)} ({s.episode_steps} ticks each) |",
+        f"| steps per second (this session) | {result.steps_per_sec:,.0f} |",
+        f"| seed | {agent.config.seed} |",
+        f"| config | `{json.dumps(agent.config.to_dict())}` |",
+    ]
+    if len(eps):
+        tail = eps.tail(10)
+        lines.append(f"| mean return, last 10 episodes | {tail['return'].mean():.3f} |")
+        lines.append(f"| mean orders, last 10 episodes | {tail['orders'].mean():.2f} |")
+    if last is not None:
+        lines.append(
+            f"| greedy orders per day (days 1..{s.eval_days}, {horizon} steps) | "
+            f"{last['eval_orders']:.1f} |"
+        )
+        lines.append(f"| greedy distance per day | {last['eval_distance']:.0f} |")
+        lines.append(
+            f"| greedy pickups per day (picked up, not all delivered) | "
+            f"{last.get('eval_pickups', math.nan):.1f} |"
+        )
+    if not math.isnan(baseline):
+        lines.append(f"| asnas-swap orders per day, same days | {baseline:.1f} |")
+    if last is not None and base:
+        lines += [
+            "",
+            f"Per robot, mean of held-out days 1..{s.eval_days} ({horizon} steps each), "
+            "last evaluation:",
+            "",
+            "| robot | orders | distance | asnas-swap orders | asnas-swap distance |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for i in range(1, len([k for k in base if k.startswith("orders_robot_")]) + 1):
+            lines.append(
+                f"| {i} | {last.get(f'orders_robot_{i}', math.nan):.1f} "
+                f"| {last.get(f'distance_robot_{i}', math.nan):.0f} "
+                f"| {base[f'orders_robot_{i}']:.1f} | {base[f'distance_robot_{i}']:.0f} |"
+            )
+    lines += [
+        "",
+        "Seed 000 reports 34 (method 1) and 205 (method 2) orders a day against 3,119 "
+        "for ASNAS with swap, after ~1M training steps.",
+        "",
+        "![learning curve](learning_curve.png)",
+        "",
+        "Files: `model.pt` (use `--policy ddqn-"
+        + s.method
+        + ":model="
+        + str(out / "model.pt")
+        + "`), `checkpoint.pt` (`--resume`), `log.csv`, `eval.csv`.",
+        "",
+    ]
+    return atomic_write_text(out / "report.md", "\n".join(lines))
+
+
+# ---------------------------------------------------------------------- CLI
+def train(
+    scenario: Annotated[str, typer.Argument(help="A scenario YAML path or a shipped name.")],
+    method: Annotated[str, typer.Option("--method", help="m1, m2, m3, m4 or m5.")] = "m1",
+    steps: Annotated[int, typer.Option("--steps", help="Total env steps.", min=1)] = 100_000,
+    out_dir: Annotated[Path | None, typer.Option("--out", help="Output folder.")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Training seed.", min=0)] = 0,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue DIR/checkpoint.pt.")] = False,
+    eval_every: Annotated[
+        int, typer.Option("--eval-every", help="Evaluate every K steps (0: at the end).", min=0)
+    ] = 0,
+    episode_steps: Annotated[
+        int, typer.Option("--episode-steps", help="Ticks per training episode.", min=1)
+    ] = 1_000,
+    obs: Annotated[str, typer.Option("--obs", help="flat (MLP) or grid (CNN).")] = "flat",
+    eval_days: Annotated[
+        int, typer.Option("--eval-days", help="Held-out days per evaluation.", min=0)
+    ] = 1,
+    eval_horizon: Annotated[
+        int | None, typer.Option("--eval-horizon", help="Steps per eval day (default: a day).")
+    ] = None,
+    checkpoint_every: Annotated[
+        int, typer.Option("--checkpoint-every", help="Steps between checkpoints.", min=1)
+    ] = 10_000,
+    force: Annotated[bool, typer.Option("--force", help="Overwrite DIR.")] = False,
+) -> None:
+    """Train seed 000's Double-DQN super-agent (ddqn-m1 ... ddqn-m5)."""
+    import torch
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from whsim.cli import EXIT_INTERRUPTED, OPTS, err, out
+
+    torch.set_num_threads(1)
+    target = out_dir or Path("models") / f"ddqn-{method}-{Path(scenario).stem}"
+    if (target / "model.pt").exists() and not (resume or force):
+        raise WhsimError(f"{target} holds a model; pass --resume to continue or --force")
+    s = TrainSettings(
+        scenario=scenario,
+        method=method,
+        steps=steps,
+        out=target,
+        seed=seed,
+        resume=resume,
+        eval_every=eval_every,
+        episode_steps=episode_steps,
+        obs=obs,
+        eval_days=eval_days,
+        eval_horizon=eval_horizon,
+        checkpoint_every=checkpoint_every,
+    )
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[sps]:,.0f} steps/s"),
+        TextColumn("return {task.fields[ret]}"),
+        TimeElapsedColumn(),
+        console=err,
+        disable=OPTS.quiet or OPTS.json,
+        transient=True,
+    )
+    try:
+        with bar:
+            task = bar.add_task(f"train ddqn-{method}", total=steps, sps=0.0, ret="-")
+
+            def progress(t: int, total: int, sps: float, ret: float) -> None:
+                shown = "-" if math.isnan(ret) else f"{ret:.2f}"
+                bar.update(task, completed=t, sps=sps, ret=shown)
+
+            result = train_superagent(s, progress)
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "result", None)
+        if partial is None:
+            msg = "interrupted before training started; no checkpoint was written"
+        else:
+            msg = (
+                f"interrupted at step {partial.steps}: {target / 'checkpoint.pt'} is usable "
+                "(continue with --resume)"
+            )
+        print(msg, file=sys.stderr, flush=True)
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    last = result.evals[-1] if result.evals else {}
+    if OPTS.json:
+        out.print_json(
+            data={
+                "out": str(target),
+                "steps": result.steps,
+                "episodes": len(result.episodes),
+                "steps_per_sec": result.steps_per_sec,
+                **last,
+            }
+        )
+        return
+    if not OPTS.quiet:
+        msg = f"trained ddqn-{method}: {result.steps:,} steps at {result.steps_per_sec:,.0f}/s"
+        if last:
+            msg += f"; greedy orders per eval day {last['eval_orders']:.1f}"
+        out.print(msg, markup=False)
+        out.print(f"Report: {target / 'report.md'}; model: {target / 'model.pt'}", markup=False)
