@@ -1,0 +1,123 @@
+"""Benchmark: super-agent training speed on ``whsim/Dispatch-v0`` (issue 5 target).
+
+Prints, in one run and on the same env (``seed-replica``, method ``m4``: the
+joint 25-action output, which Stable-Baselines3's DQN can also train):
+
+* env steps per second alone (random actions; flat and grid observations);
+* env steps per second with learning, for our super-agent (``SUPERAGENT_CONFIG``:
+  256x256 MLP, batch 64, one gradient step every 4 env steps, Double DQN) and
+  for Stable-Baselines3's DQN with the same network, batch, train frequency
+  and target interval;
+* the implied wall time of 1M training steps (target: under 30 minutes).
+
+The learning rates are measured after ``learning_starts`` (so they include
+gradient steps). Figures, not assertions.
+
+Run: ``python benchmarks/bench_train.py [--steps N] [--method m1..m5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
+from whsim.envs.dispatch import DispatchEnv
+
+SCENARIO = "seed-replica"
+EPISODE = 1_000
+WARMUP = 1_000
+
+
+def env_alone(obs: str, steps: int, method: str) -> float:
+    env = DispatchEnv(SCENARIO, method, episode_steps=EPISODE, obs=obs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def ours(steps: int, method: str) -> float:
+    env = DispatchEnv(SCENARIO, method, episode_steps=EPISODE)
+    heads = [5] * env.n_robots if method != "m4" else [5**env.n_robots]
+    config = replace(SUPERAGENT_CONFIG, learning_starts=WARMUP)
+    agent = SuperAgent(env.observation_space.shape, heads, config, obs_schema=env.obs_schema)
+    obs, _ = env.reset(seed=0)
+    t0 = 0.0
+    for i in range(WARMUP + steps):
+        if i == WARMUP:
+            t0 = time.perf_counter()
+        action = agent.act(obs, 0.1)
+        nxt, reward, terminated, truncated, _ = env.step(action)
+        agent.observe(obs, action, reward, nxt, terminated, truncated)
+        obs = nxt
+        if terminated or truncated:
+            obs, _ = env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def sb3(steps: int) -> float:
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Clock(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.t0 = 0.0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps == WARMUP:
+                self.t0 = time.perf_counter()
+            return True
+
+    env = DispatchEnv(SCENARIO, "m4", episode_steps=EPISODE)
+    cfg = SUPERAGENT_CONFIG
+    model = DQN(
+        "MlpPolicy",
+        env,
+        learning_rate=cfg.lr,
+        buffer_size=cfg.buffer_size,
+        learning_starts=WARMUP,
+        batch_size=cfg.batch_size,
+        train_freq=cfg.train_freq,
+        target_update_interval=cfg.target_update,
+        gamma=cfg.gamma,
+        policy_kwargs={"net_arch": list(cfg.hidden)},
+        seed=0,
+        device="cpu",
+        verbose=0,
+    )
+    clock = Clock()
+    model.learn(total_timesteps=WARMUP + steps, callback=clock)
+    return steps / (time.perf_counter() - clock.t0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=20_000, help="timed learning steps")
+    parser.add_argument("--method", default="m4", help="method of our super-agent (m1..m5)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    np.random.seed(0)
+    print(f"whsim/Dispatch-v0 on {SCENARIO}, {EPISODE}-step episodes, torch threads 1")
+    for obs in ("flat", "grid"):
+        print(
+            f"env alone ({obs}):                {env_alone(obs, args.steps, 'm1'):>9,.0f} steps/s"
+        )
+    rates = [(f"whsim SuperAgent ({args.method})", ours(args.steps, args.method))]
+    rates.append(("Stable-Baselines3 DQN (m4)", sb3(args.steps)))
+    for name, rate in rates:
+        minutes = 1_000_000 / rate / 60
+        print(f"{name + ' + learning:':<38}{rate:>9,.0f} steps/s  (1M steps: {minutes:.1f} min)")
+
+
+if __name__ == "__main__":
+    main()
