@@ -49,6 +49,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
     "dispatcher": {
         "asnas": "policies.dispatch.asnas:Asnas",
         "asnas-swap": "policies.dispatch.asnas:AsnasSwap",
+        "ddqn": "policies.dispatch.ddqn:DDQNDispatcher",
         "ddqn-m1": "policies.dispatch.superagent:SuperAgentM1",
         "ddqn-m2": "policies.dispatch.superagent:SuperAgentM2",
         "ddqn-m3": "policies.dispatch.superagent:SuperAgentM3",
@@ -60,6 +61,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
     },
     "navigator": {
         "dqn": "policies.navigation.dqn:DQNNavigator",
+        "park": "policies.navigation.park:ParkNavigator",
         "sensor-q": "policies.navigation.sensor_q:SensorQ",
         "shortest-path": "policies.navigation.shortest_path:ShortestPath",
         "superagent": "policies.dispatch.superagent:SuperAgentNavigator",

@@ -41,7 +41,8 @@ def test_errors_name_the_item_and_suggest_the_fix():
         make_dispatcher("asnas_swap")
     assert str(exc.value) == (
         "unknown dispatcher 'asnas_swap'. Did you mean 'asnas-swap'? "
-        "Known dispatchers: asnas, asnas-swap, ddqn-m1, ddqn-m2, ddqn-m3, ddqn-m4, ddqn-m5, "
+        "Known dispatchers: asnas, asnas-swap, ddqn, ddqn-m1, ddqn-m2, ddqn-m3, ddqn-m4, "
+        "ddqn-m5, "
         "hungarian, milp, random (see `whsim policies`)"
     )
     with pytest.raises(PolicyParamError) as exc:

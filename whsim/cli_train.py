@@ -401,7 +401,9 @@ def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) ->
 # ---------------------------------------------------------------------- CLI
 def train(
     scenario: Annotated[str, typer.Argument(help="A scenario YAML path or a shipped name.")],
-    method: Annotated[str, typer.Option("--method", help="m1, m2, m3, m4 or m5.")] = "m1",
+    method: Annotated[
+        str, typer.Option("--method", help="m1 ... m5 (super-agent) or assign (ddqn).")
+    ] = "m1",
     steps: Annotated[int, typer.Option("--steps", help="Total env steps.", min=1)] = 100_000,
     out_dir: Annotated[Path | None, typer.Option("--out", help="Output folder.")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Training seed.", min=0)] = 0,
@@ -431,9 +433,13 @@ def train(
     from whsim.cli import EXIT_INTERRUPTED, OPTS, err, out
 
     torch.set_num_threads(1)
-    target = out_dir or Path("models") / f"ddqn-{method}-{Path(scenario).stem}"
+    name = "ddqn" if method == "assign" else f"ddqn-{method}"
+    target = out_dir or Path("models") / f"{name}-{Path(scenario).stem}"
     if (target / "model.pt").exists() and not (resume or force):
         raise WhsimError(f"{target} holds a model; pass --resume to continue or --force")
+    if method == "assign":
+        _train_assign_cli(scenario, steps, target, seed, resume, eval_days, eval_horizon)
+        return
     s = TrainSettings(
         scenario=scenario,
         method=method,
@@ -495,5 +501,75 @@ def train(
         msg = f"trained ddqn-{method}: {result.steps:,} steps at {result.steps_per_sec:,.0f}/s"
         if last:
             msg += f"; greedy orders per eval day {last['eval_orders']:.1f}"
+        out.print(msg, markup=False)
+        out.print(f"Report: {target / 'report.md'}; model: {target / 'model.pt'}", markup=False)
+
+
+def _train_assign_cli(
+    scenario: str,
+    steps: int,
+    target: Path,
+    seed: int,
+    resume: bool,
+    eval_days: int,
+    eval_horizon: int | None,
+) -> None:
+    """``--method assign``: train the ``ddqn`` dispatcher (:mod:`policies.learning.assign`)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from policies.learning.assign import train_assign
+    from policies.learning.logger import TrainLogger
+    from whsim.cli import EXIT_INTERRUPTED, OPTS, err, out
+    from whsim.scenario import load_scenario
+
+    scn = load_scenario(scenario)
+    fields = ("day", "step", "orders", "lost", "epsilon", "td_loss", "steps_per_sec")
+    target.mkdir(parents=True, exist_ok=True)
+    logger = TrainLogger(target / "log.csv", target / "tb", fields=fields)
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[sps]:,.0f} steps/s"),
+        TextColumn("lost {task.fields[ret]}"),
+        TimeElapsedColumn(),
+        console=err,
+        disable=OPTS.quiet or OPTS.json,
+        transient=True,
+    )
+    try:
+        with bar:
+            task = bar.add_task("train ddqn (assign)", total=steps, sps=0.0, ret="-")
+
+            def progress(t: int, total: int, sps: float, ret: float) -> None:
+                bar.update(task, completed=t, sps=sps, ret=f"{-ret:.0f}")
+
+            summary = train_assign(
+                scn,
+                steps,
+                target,
+                seed=seed,
+                eval_days=eval_days,
+                eval_horizon=eval_horizon,
+                resume=resume,
+                progress=progress,
+                log=lambda row: logger.log(row, step=int(row["step"]), kind="episode"),
+            )
+    except KeyboardInterrupt:
+        logger.close()
+        print(
+            f"interrupted: {target / 'model.pt'} and {target / 'checkpoint.pt'} are usable",
+            file=sys.stderr,
+            flush=True,
+        )
+        raise typer.Exit(EXIT_INTERRUPTED) from None
+    logger.close()
+    if OPTS.json:
+        out.print_json(data={k: v for k, v in summary.items() if k != "history"})
+        return
+    if not OPTS.quiet:
+        msg = f"trained ddqn: {summary['steps']:,} transitions in {summary['seconds']:.0f} s"
+        if "eval_mean_diff" in summary:
+            msg += f"; mean paired difference vs asnas-swap {summary['eval_mean_diff']:+.1f}/day"
         out.print(msg, markup=False)
         out.print(f"Report: {target / 'report.md'}; model: {target / 'model.pt'}", markup=False)

@@ -1,0 +1,521 @@
+"""``ddqn``: a learned assignment-level dispatcher (Double DQN over robot-candidate pairs).
+
+Why this design (issue 5, part 3). Seed 000's super-agent failed on credit
+assignment (a reward many moves after the action), the lazy agent (a dense
+shaped reward it could farm) and the joint action space (``5**n`` moves). So
+this agent does not move robots at all: navigation stays shortest-path, and it
+acts only at **decision points** (an order arrives, a robot picks up or drops
+off), where each free robot picks one **candidate**:
+
+* serve one of the ``k_orders`` waiting orders nearest to it, or
+* **park** at one of the ``n_park`` cells with the most arrivals observed so
+  far today (the classes reshuffle daily, so their cells are learned online
+  from ``order_cell``), or
+* **stay** (the world's default for an idle robot: wait, or return with
+  ``fleet.idle: return``).
+
+A small shared MLP scores every (robot, candidate) pair from a fixed feature
+vector (:data:`FEATURES`: distances robot->cell and cell->entrance, order age,
+the cell's observed arrival rate, whether another robot is nearer, how far the
+cell is from the day's hot cells, ...), and a greedy matching over the scores
+(highest first) picks the joint assignment, so no order and no park cell gets
+two robots and the action space stays ``robots x candidates`` whatever the
+fleet size: the same network runs on 2 or 8 robots. Declining a far order to
+stay near the hot cells, or parking an idle robot next to them, is an action
+like any other, which is where the headroom over ASNAS lies (the orders lost
+are arrivals on a cell still holding an order).
+
+Learning (:mod:`policies.learning.assign`): Double DQN on semi-MDP transitions
+between one robot's consecutive decisions, discounted ``gamma ** dt``. The
+reward is minus the *expected* number of lost arrivals in the interval, the sum
+over waiting orders of the observed arrival rate of their cell times the time
+they wait (Poisson arrivals: an arrival on a cell with a waiting order is lost).
+It is the conditional expectation of the "-1 per lost arrival" reward given the
+state, so the objective is the same (orders fulfilled = arrivals - lost -
+backlog), with far less variance and no lazy optimum: every waiting second of a
+hot order costs.
+
+Parking needs the dispatcher to move idle robots, which a dispatcher cannot
+(the world sends an idle robot nowhere). So ``ddqn`` names the navigator
+``park`` (:mod:`policies.navigation.park`): shortest-path, except that an idle
+robot heads for the park cell its dispatcher chose. Idle robots then move
+while no order waits, so ``needs_every_tick`` is True (the engine ticks the
+whole day; the network runs only at decision points).
+
+Model files (``torch.load(weights_only=True)``): a dict with ``format``
+(:data:`FORMAT`), ``version`` (:data:`FORMAT_VERSION`), ``features`` (the
+feature schema), ``config``, ``scenario``, ``seed``, ``whsim_version`` and the
+weights. A wrong format, version or feature schema, or a corrupt file, raises
+:class:`~whsim.errors.ModelFileError` naming the path; a model trained on
+another scenario or whsim version only warns.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+import weakref
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from whsim.errors import ModelFileError
+from whsim.layout import UNREACHABLE
+from whsim.world import NO_ORDER
+
+if TYPE_CHECKING:
+    from policies.base import PolicyContext
+    from whsim.layout import Layout
+    from whsim.world import WorldView
+
+__all__ = [
+    "FEATURES",
+    "FORMAT",
+    "FORMAT_VERSION",
+    "AssignConfig",
+    "DDQNDispatcher",
+    "Decision",
+    "QModel",
+    "default_model_path",
+    "greedy_match",
+    "park_target_of",
+]
+
+FORMAT = "whsim.assign"
+FORMAT_VERSION = 1
+FEATURES = (
+    "is_order",
+    "dist_robot",
+    "dist_entrance",
+    "order_age",
+    "cell_rate",
+    "other_gap",
+    "cell_hot_dist",
+    "robot_hot_dist",
+    "n_waiting",
+    "idle_share",
+    "robot_loaded",
+    "is_current",
+    "is_stay",
+    "rate_x_dist",
+)
+"""The feature schema: one value per (robot, candidate), in this order."""
+N_FEATURES = len(FEATURES)
+
+MODELS = Path(__file__).parent / "models"
+
+
+def default_model_path() -> Path:
+    """The shipped model: ``policies/dispatch/models/ddqn-seed-replica.pt``."""
+    return MODELS / "ddqn-seed-replica.pt"
+
+
+@dataclass(frozen=True)
+class AssignConfig:
+    """Network, candidates and learning settings (recorded in the model file)."""
+
+    k_orders: int = 6
+    n_park: int = 4
+    hidden: int = 64
+    gamma: float = 0.99
+    lr: float = 1e-3
+    batch: int = 128
+    buffer: int = 100_000
+    train_every: int = 4
+    target_every: int = 500
+    warmup: int = 2_000
+    eps_start: float = 0.3
+    eps_end: float = 0.02
+    eps_frac: float = 0.6
+    train_horizon: int = 21_600
+    seed: int = 0
+
+    @property
+    def n_candidates(self) -> int:
+        return self.k_orders + self.n_park + 1
+
+
+# ------------------------------------------------------------------ network
+class QModel:
+    """The scoring MLP as numpy weights (fast inference) plus its model-file I/O."""
+
+    def __init__(self, weights: list[np.ndarray], config: AssignConfig, meta: dict) -> None:
+        self.weights = [np.ascontiguousarray(w, dtype=np.float32) for w in weights]
+        self.config = config
+        self.meta = dict(meta)
+
+    @staticmethod
+    def init(config: AssignConfig, rng: np.random.Generator) -> list[np.ndarray]:
+        """He-initialised weights ``[W0, b0, W1, b1, W2, b2]``."""
+        h = config.hidden
+        sizes = [(N_FEATURES, h), (h, h), (h, 1)]
+        out: list[np.ndarray] = []
+        for fan_in, fan_out in sizes:
+            out.append(rng.standard_normal((fan_in, fan_out)) * np.sqrt(2.0 / fan_in))
+            out.append(np.zeros(fan_out))
+        out[-2] *= 0.1
+        return [w.astype(np.float32) for w in out]
+
+    def q(self, x: np.ndarray) -> np.ndarray:
+        """Scores of feature rows ``x`` (``(..., F)``) -> ``(...)``."""
+        w0, b0, w1, b1, w2, b2 = self.weights
+        h = np.maximum(x @ w0 + b0, 0.0)
+        h = np.maximum(h @ w1 + b1, 0.0)
+        return (h @ w2 + b2)[..., 0]
+
+    def to_bytes(self, extra: dict | None = None) -> bytes:
+        """The model file's bytes (a plain dict of tensors and builtins)."""
+        import torch
+
+        data = {
+            "format": FORMAT,
+            "version": FORMAT_VERSION,
+            "features": list(FEATURES),
+            "config": asdict(self.config),
+            "weights": [torch.from_numpy(w.copy()) for w in self.weights],
+            **{k: v for k, v in self.meta.items() if k not in ("format", "version")},
+        }
+        if extra:
+            data["extra"] = extra
+        buf = io.BytesIO()
+        torch.save(data, buf)
+        return buf.getvalue()
+
+    @classmethod
+    def load(cls, path: str | Path) -> QModel:
+        """Read a model file; :class:`ModelFileError` (naming ``path``) if unusable."""
+        import torch
+
+        p = Path(path)
+        if not p.is_file():
+            raise ModelFileError(
+                f"{p}: ddqn model file not found; train one with "
+                "`whsim train SCENARIO --method assign --out DIR`"
+            )
+        try:
+            data = torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise ModelFileError(f"{p}: not a readable ddqn model file ({exc})") from exc
+        if not isinstance(data, dict) or data.get("format") != FORMAT:
+            got = data.get("format") if isinstance(data, dict) else type(data).__name__
+            raise ModelFileError(f"{p}: format must be {FORMAT!r}, got {got!r}")
+        if data.get("version") != FORMAT_VERSION:
+            raise ModelFileError(
+                f"{p}: format version {data.get('version')!r} is not supported (this whsim "
+                f"reads version {FORMAT_VERSION}); retrain with `whsim train --method assign`"
+            )
+        if list(data.get("features", [])) != list(FEATURES):
+            raise ModelFileError(
+                f"{p}: feature schema {data.get('features')!r} does not match this "
+                f"whsim's {list(FEATURES)!r}; retrain with `whsim train --method assign`"
+            )
+        try:
+            config = AssignConfig(**data["config"])
+            weights = [w.detach().cpu().numpy() for w in data["weights"]]
+            h = config.hidden
+            shapes = [(N_FEATURES, h), (h,), (h, h), (h,), (h, 1), (1,)]
+            if [tuple(w.shape) for w in weights] != shapes:
+                raise ValueError(f"weight shapes {[tuple(w.shape) for w in weights]}")
+        except Exception as exc:
+            raise ModelFileError(f"{p}: incompatible ddqn model file: {exc}") from exc
+        meta = {k: v for k, v in data.items() if k not in ("weights", "config", "features")}
+        meta["path"] = str(p)
+        return cls(weights, config, meta)
+
+
+# ----------------------------------------------------------------- matching
+def greedy_match(
+    q: np.ndarray, mask: np.ndarray, keys: np.ndarray, exclusive: np.ndarray
+) -> np.ndarray:
+    """Candidate chosen per robot: highest score first, each exclusive key once.
+
+    Args:
+        q: ``(R, C)`` scores.
+        mask: ``(R, C)`` valid candidates (each row has at least one: stay).
+        keys: ``(R, C)`` what a candidate takes (an order id or a park cell code).
+        exclusive: ``(R, C)`` whether the candidate's key may go to one robot only.
+
+    Returns:
+        ``(R,)`` the column chosen for each robot.
+    """
+    r, c = q.shape
+    out = np.full(r, -1, dtype=np.int64)
+    flat = np.where(mask, q, -np.inf).ravel()
+    order = np.argsort(-flat, kind="stable")
+    taken: set[int] = set()
+    left = r
+    for idx in order.tolist():
+        if flat[idx] == -np.inf:
+            break
+        i, j = divmod(idx, c)
+        if out[i] >= 0:
+            continue
+        if exclusive[i, j]:
+            k = int(keys[i, j])
+            if k in taken:
+                continue
+            taken.add(k)
+        out[i] = j
+        left -= 1
+        if left == 0:
+            break
+    return out
+
+
+# ---------------------------------------------------------------- decisions
+@dataclass
+class Decision:
+    """One decision point (for the trainer): who chose what among which candidates."""
+
+    time: float
+    robots: np.ndarray  # (R,) robot ids that decided
+    feats: np.ndarray  # (R, C, F)
+    mask: np.ndarray  # (R, C)
+    chosen: np.ndarray  # (R,) column per robot
+    hazard: float  # expected losses per step while this decision stands
+
+
+_PAIRS: weakref.WeakKeyDictionary[Any, DDQNDispatcher] = weakref.WeakKeyDictionary()
+"""World view -> the ddqn dispatcher driving it (the ``park`` navigator looks it up)."""
+
+
+def park_target_of(view: WorldView) -> np.ndarray | None:
+    """Park cell per robot chosen by the paired ``ddqn`` dispatcher (-1: none), or None."""
+    d = _PAIRS.get(view)
+    return None if d is None else d.park_target
+
+
+def _all_pairs(layout: Layout) -> np.ndarray:
+    table = getattr(layout, "_all_pairs", None)
+    if table is None:
+        table = layout.distances_from(range(layout.n_cells))
+    return np.asarray(table)
+
+
+class DDQNDispatcher:
+    """Learned assignment dispatcher: an MLP scores robot-order/park pairs, a matching picks.
+
+    Args:
+        model: Model file (default: the shipped ``ddqn-seed-replica.pt``).
+        chaining: Let a loaded robot take its next order, costed through the
+            entrance where it drops off.
+    """
+
+    name: ClassVar[str] = "ddqn"
+    needs_every_tick: ClassVar[bool] = True
+    navigator: ClassVar[str] = "park"
+
+    def __init__(self, model: str = "", chaining: bool = False) -> None:
+        self.chaining = chaining
+        self.model = QModel.load(model or default_model_path())
+        self.epsilon = 0.0
+        self.recorder: Any = None  # the trainer's callback (decision(Decision))
+        self.park_target = np.empty(0, dtype=np.int64)
+
+    @classmethod
+    def from_model(cls, model: QModel, chaining: bool = False) -> DDQNDispatcher:
+        """A dispatcher around an in-memory model (training and evaluation)."""
+        self = cls.__new__(cls)
+        self.chaining = chaining
+        self.model = model
+        self.epsilon = 0.0
+        self.recorder = None
+        self.park_target = np.empty(0, dtype=np.int64)
+        return self
+
+    # ------------------------------------------------------------- day start
+    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        meta = self.model.meta
+        path = meta.get("path", "model")
+        trained_on = meta.get("scenario")
+        if trained_on and context.scenario_name and trained_on != context.scenario_name:
+            warnings.warn(
+                f"{path}: ddqn model trained on scenario {trained_on!r}, running on "
+                f"{context.scenario_name!r}",
+                stacklevel=2,
+            )
+        from whsim import __version__
+
+        if meta.get("whsim_version") and meta["whsim_version"] != __version__:
+            warnings.warn(
+                f"{path}: trained with whsim {meta['whsim_version']}, this is {__version__}",
+                stacklevel=2,
+            )
+        layout = view.layout
+        self._rng = rng
+        self._dist = _all_pairs(layout).astype(np.float32)
+        finite = self._dist[self._dist < UNREACHABLE]
+        self._dmax = float(max(finite.max(), 1.0)) if finite.size else 1.0
+        self._ent_d = layout.entrance_distance.astype(np.float32) / self._dmax
+        self._counts = np.zeros(layout.n_cells, dtype=np.float64)
+        self._demand = np.zeros(layout.n_cells, dtype=bool)
+        self._demand[~layout.is_entrance] = True
+        # Park cells never sit on an entrance or next to one: a robot parked
+        # there would block the way in (the navigator's give-way would move it
+        # out and its park target back in, over and over).
+        nb = layout.neighbors[layout.entrances].ravel()
+        self._parkable = self._demand.copy()
+        self._parkable[nb[nb >= 0]] = False
+        self._seen = 0
+        self._sig: tuple | None = None
+        n = view.n_robots
+        self._assignment = np.full(n, NO_ORDER, dtype=np.int64)
+        self.park_target = np.full(n, -1, dtype=np.int64)
+        self.decisions = 0
+        self.hazard = 0.0
+        _PAIRS[view] = self
+
+    # ------------------------------------------------------------- features
+    def _rates(self, now: float) -> np.ndarray:
+        """Observed arrivals per step of each cell (a weak flat prior early in the day)."""
+        prior = 1.0 / max(int(self._demand.sum()), 1)
+        return np.where(self._demand, (self._counts + prior) / (now + 60.0), 0.0)
+
+    def features(self, view: WorldView) -> tuple[np.ndarray, ...]:
+        """Candidates of every deciding robot at this tick.
+
+        Returns:
+            ``robots (R,)``, ``feats (R, C, F)`` float32, ``mask (R, C)``,
+            ``keys (R, C)`` (order id, or ``-2 - cell`` for a park / stay
+            cell), ``exclusive (R, C)`` and the rates per cell.
+        """
+        cfg = self.model.config
+        k_ord, n_park = cfg.k_orders, cfg.n_park
+        c_all = cfg.n_candidates
+        now = float(view.now)
+        m = view.n_orders
+        if m > self._seen:
+            np.add.at(self._counts, view.order_cell[self._seen : m], 1.0)
+            self._seen = m
+        rates = self._rates(now)
+        total = rates.sum()
+        n_dem = max(int(self._demand.sum()), 1)
+        share = rates / total if total > 0 else rates
+        dist = self._dist
+        dmax = self._dmax
+        hot = (dist @ share.astype(np.float32)) / dmax  # expected distance to the next arrival
+
+        loaded = view.robot_load != NO_ORDER
+        deciding = ~loaded | self.chaining
+        robots = np.flatnonzero(deciding)
+        cells = view.robot_cell
+        pos = np.where(loaded, view.layout.nearest_entrance[cells], cells)
+        base = np.where(loaded, view.layout.entrance_distance[cells], 0).astype(np.float32)
+
+        orders = view.waiting_orders()
+        r = len(robots)
+        feats = np.zeros((r, c_all, N_FEATURES), dtype=np.float32)
+        mask = np.zeros((r, c_all), dtype=bool)
+        keys = np.full((r, c_all), -1, dtype=np.int64)
+        excl = np.zeros((r, c_all), dtype=bool)
+        cand_cell = np.zeros((r, c_all), dtype=np.int64)
+        if r == 0:
+            return robots, feats, mask, keys, excl, rates
+        # Distances of every robot (effective position) to a cell, for "other nearer".
+        empty = ~loaded
+        n_idle = int(np.count_nonzero(empty & (view.robot_order == NO_ORDER)))
+
+        if len(orders):
+            oc = view.order_cell[orders]
+            d_ro = base[robots, None] + dist[pos[robots][:, None], oc[None, :]]
+            k = min(k_ord, len(orders))
+            near = np.argsort(d_ro, axis=1, kind="stable")[:, :k]
+            sel = orders[near]
+            keys[:, :k] = sel
+            excl[:, :k] = True
+            mask[:, :k] = True
+            cand_cell[:, :k] = oc[near]
+            age = (now - view.order_arrival[sel]) / dmax
+            feats[:, :k, 0] = 1.0
+            feats[:, :k, 3] = np.clip(age, 0.0, 4.0)
+            cur = view.robot_order[robots]
+            feats[:, :k, 11] = sel == cur[:, None]
+        # Park cells: the hottest cells so far (ties: lowest id), shared by all robots.
+        if n_park:
+            park = np.argsort(-np.where(self._parkable, rates, -1.0), kind="stable")[:n_park]
+            cols = slice(k_ord, k_ord + n_park)
+            keys[:, cols] = -2 - park[None, :]
+            excl[:, cols] = True
+            mask[:, cols] = ~loaded[robots][:, None]
+            cand_cell[:, cols] = park[None, :]
+            feats[:, cols, 11] = park[None, :] == self.park_target[robots][:, None]
+        # Stay: the world's default for the robot (wait / return / drop off).
+        keys[:, -1] = -2 - pos[robots]
+        mask[:, -1] = True
+        cand_cell[:, -1] = pos[robots]
+        feats[:, -1, 12] = 1.0
+        feats[:, -1, 11] = (self.park_target[robots] < 0) & (view.robot_order[robots] == NO_ORDER)
+
+        rows = robots[:, None]
+        d_me = base[rows] + dist[pos[rows], cand_cell]
+        feats[..., 1] = np.minimum(d_me / dmax, 4.0)
+        feats[..., 2] = self._ent_d[cand_cell]
+        rate_rel = rates[cand_cell] * n_dem / max(total, 1e-12)
+        feats[..., 4] = np.minimum(rate_rel / 10.0, 2.0)
+        if view.n_robots > 1:
+            d_all = base[:, None, None] + dist[pos[:, None, None], cand_cell[None, :, :]]
+            d_all = np.where(empty[:, None, None] | self.chaining, d_all, np.inf)
+            d_all[robots, np.arange(r)] = np.inf  # not myself
+            gap = (d_all.min(axis=0) - d_me) / dmax
+            feats[..., 5] = np.clip(gap, -1.0, 1.0)
+        else:
+            feats[..., 5] = 1.0
+        feats[..., 6] = hot[cand_cell]
+        feats[..., 7] = hot[cells[robots]][:, None]
+        feats[..., 8] = min(len(orders) / (2.0 * view.n_robots), 2.0)
+        feats[..., 9] = n_idle / view.n_robots
+        feats[..., 10] = loaded[robots][:, None]
+        feats[..., 13] = feats[..., 4] * feats[..., 1]
+        feats[~mask] = 0.0
+        return robots, feats, mask, keys, excl, rates
+
+    # ------------------------------------------------------------- decisions
+    def _signature(self, view: WorldView) -> tuple:
+        return (view.n_orders, view.robot_load.tobytes())
+
+    def assign(self, view: WorldView) -> np.ndarray:
+        """Re-plan at a decision point; otherwise keep the standing decision."""
+        sig = self._signature(view)
+        if sig == self._sig:
+            return self._assignment
+        self._sig = sig
+        robots, feats, mask, keys, excl, rates = self.features(view)
+        a = self._assignment
+        a[:] = NO_ORDER
+        self.park_target[:] = -1
+        if len(robots) == 0:
+            self.hazard = self._hazard(view, rates)
+            return a
+        q = self.model.q(feats)
+        if self.epsilon > 0.0:
+            explore = self._rng.random(len(robots)) < self.epsilon
+            if explore.any():
+                q[explore] = self._rng.random((int(explore.sum()), q.shape[1]))
+        # An empty robot standing on a waiting order takes it: the pickup costs
+        # nothing, and no other robot can reach the order while it stands there.
+        under = view.cell_order[view.robot_cell[robots]]
+        forced = (under != NO_ORDER) & (view.robot_load[robots] == NO_ORDER)
+        if forced.any():
+            rows = np.flatnonzero(forced)
+            hit = keys[rows] == under[rows, None]
+            mask[rows] &= hit
+            q[rows] = np.where(hit, np.inf, q[rows])
+        chosen = greedy_match(q, mask, keys, excl)
+        for row, (i, j) in enumerate(zip(robots.tolist(), chosen.tolist(), strict=True)):
+            key = int(keys[row, j])
+            if key >= 0:
+                a[i] = key
+            elif j < mask.shape[1] - 1:
+                self.park_target[i] = -2 - key
+        self.decisions += 1
+        self.hazard = self._hazard(view, rates)
+        if self.recorder is not None:
+            self.recorder(Decision(float(view.now), robots, feats, mask, chosen, self.hazard))
+        return a
+
+    def _hazard(self, view: WorldView, rates: np.ndarray) -> float:
+        """Expected lost arrivals per step while the waiting orders wait."""
+        waiting = view.cell_order != NO_ORDER
+        return float(rates[waiting].sum())

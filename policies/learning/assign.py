@@ -1,0 +1,389 @@
+"""Training of the ``ddqn`` assignment dispatcher (``whsim train SCENARIO --method assign``).
+
+Double DQN over semi-MDP transitions (see :mod:`policies.dispatch.ddqn`): each
+time a robot decides, its previous decision's transition is closed with the
+features it chose then, the discounted reward since (minus the expected lost
+arrivals, :attr:`~policies.dispatch.ddqn.Decision.hazard` per step), the
+discount ``gamma ** dt`` and its candidate set now. The target is
+``r + gamma**dt * Q_target(s', argmax_a' Q_online(s', a'))`` over the valid
+candidates (the online network selects, the target network evaluates; the
+target is copied every ``target_every`` updates). Robots share the network and
+the reward.
+
+Training days are ``1_000_000 + k`` (k = 1, 2, ...), ``train_horizon`` steps
+each, so the evaluation days ``1..K`` are never trained on. A "step" is one
+robot decision (one transition). Checkpoints are written atomically after
+every training day, at the end and on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from policies.dispatch.ddqn import (
+    FEATURES,
+    N_FEATURES,
+    AssignConfig,
+    DDQNDispatcher,
+    Decision,
+    QModel,
+)
+
+__all__ = ["TRAIN_DAY_BASE", "AssignTrainer", "evaluate_days", "train_assign"]
+
+TRAIN_DAY_BASE = 1_000_000
+"""Training day k is day ``TRAIN_DAY_BASE + k`` of the scenario (never an evaluation day)."""
+
+
+class _Net:
+    """The torch twin of :class:`QModel` (same layer layout)."""
+
+    def __init__(self, config: AssignConfig, weights: list[np.ndarray]) -> None:
+        import torch
+
+        h = config.hidden
+        self.module = torch.nn.Sequential(
+            torch.nn.Linear(N_FEATURES, h),
+            torch.nn.ReLU(),
+            torch.nn.Linear(h, h),
+            torch.nn.ReLU(),
+            torch.nn.Linear(h, 1),
+        )
+        self.set_weights(weights)
+
+    def set_weights(self, weights: list[np.ndarray]) -> None:
+        import torch
+
+        with torch.no_grad():
+            for layer, (w, b) in zip(
+                [m for m in self.module if isinstance(m, torch.nn.Linear)],
+                zip(weights[0::2], weights[1::2], strict=True),
+                strict=True,
+            ):
+                layer.weight.copy_(torch.from_numpy(np.ascontiguousarray(w.T)))
+                layer.bias.copy_(torch.from_numpy(np.ascontiguousarray(b)))
+
+    def weights(self) -> list[np.ndarray]:
+        import torch
+
+        out: list[np.ndarray] = []
+        for m in self.module:
+            if isinstance(m, torch.nn.Linear):
+                out.append(m.weight.detach().numpy().T.copy())
+                out.append(m.bias.detach().numpy().copy())
+        return out
+
+
+@dataclass
+class _Pending:
+    phi: np.ndarray
+    t0: float
+    ret: float = 0.0
+
+
+@dataclass
+class AssignTrainer:
+    """Replay buffer, networks and the per-robot transition bookkeeping."""
+
+    config: AssignConfig
+    scenario_name: str = ""
+    steps: int = 0
+    updates: int = 0
+    losses: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        import torch
+
+        cfg = self.config
+        torch.manual_seed(cfg.seed)
+        self.rng = np.random.default_rng(cfg.seed)
+        w = QModel.init(cfg, self.rng)
+        self.online = _Net(cfg, w)
+        self.target = _Net(cfg, w)
+        self.opt = torch.optim.Adam(self.online.module.parameters(), lr=cfg.lr)
+        c, n = cfg.n_candidates, cfg.buffer
+        self.phi = np.zeros((n, N_FEATURES), np.float32)
+        self.rew = np.zeros(n, np.float32)
+        self.disc = np.zeros(n, np.float32)
+        self.nxt = np.zeros((n, c, N_FEATURES), np.float32)
+        self.nmask = np.zeros((n, c), bool)
+        self.size = 0
+        self.pos = 0
+        self.model = QModel(w, cfg, {})
+        self._pending: dict[int, _Pending] = {}
+        self._last_t = 0.0
+        self._last_hazard = 0.0
+
+    # ------------------------------------------------------------ recording
+    def start_day(self) -> None:
+        self._pending = {}
+        self._last_t = 0.0
+        self._last_hazard = 0.0
+
+    def record(self, d: Decision) -> None:
+        """The dispatcher's callback at each decision point."""
+        cfg = self.config
+        dt = d.time - self._last_t
+        if dt > 0 and self._last_hazard > 0:
+            for p in self._pending.values():
+                p.ret -= (cfg.gamma ** (self._last_t - p.t0)) * self._last_hazard * dt
+        self._last_t, self._last_hazard = d.time, d.hazard
+        for row, robot in enumerate(d.robots.tolist()):
+            p = self._pending.get(robot)
+            if p is not None:
+                self._store(p.phi, p.ret, cfg.gamma ** (d.time - p.t0), d.feats[row], d.mask[row])
+            self._pending[robot] = _Pending(d.feats[row, d.chosen[row]].copy(), d.time)
+
+    def _store(self, phi, ret, disc, nxt, nmask) -> None:
+        i = self.pos
+        self.phi[i], self.rew[i], self.disc[i] = phi, ret, disc
+        self.nxt[i], self.nmask[i] = nxt, nmask
+        self.pos = (i + 1) % self.config.buffer
+        self.size = min(self.size + 1, self.config.buffer)
+        self.steps += 1
+        if self.size >= self.config.warmup and self.steps % self.config.train_every == 0:
+            self._update()
+
+    def end_day(self) -> None:
+        """Close the open transitions at the horizon (terminal: no bootstrap)."""
+        cfg = self.config
+        for p in self._pending.values():
+            nm = np.zeros(cfg.n_candidates, bool)
+            self._store(p.phi, p.ret, 0.0, np.zeros((cfg.n_candidates, N_FEATURES)), nm)
+        self._pending = {}
+
+    # ------------------------------------------------------------- learning
+    def _update(self) -> None:
+        import torch
+
+        cfg = self.config
+        idx = self.rng.integers(0, self.size, size=cfg.batch)
+        phi = torch.from_numpy(self.phi[idx])
+        rew = torch.from_numpy(self.rew[idx])
+        disc = torch.from_numpy(self.disc[idx])
+        nxt = torch.from_numpy(self.nxt[idx])
+        nmask = torch.from_numpy(self.nmask[idx])
+        with torch.no_grad():
+            q_on = self.online.module(nxt)[..., 0].masked_fill(~nmask, -1e9)
+            best = q_on.argmax(dim=1, keepdim=True)
+            v = self.target.module(nxt)[..., 0].gather(1, best)[:, 0]
+            v = torch.where(nmask.any(dim=1), v, torch.zeros_like(v))
+            y = rew + disc * v
+        q = self.online.module(phi)[:, 0]
+        loss = torch.nn.functional.smooth_l1_loss(q, y)
+        self.opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.online.module.parameters(), 10.0)
+        self.opt.step()
+        self.updates += 1
+        self.losses.append(float(loss.item()))
+        if self.updates % cfg.target_every == 0:
+            self.target.module.load_state_dict(self.online.module.state_dict())
+        if self.updates % 50 == 0:
+            self.model.weights = [w.astype(np.float32) for w in self.online.weights()]
+
+    def sync_model(self) -> QModel:
+        self.model.weights = [w.astype(np.float32) for w in self.online.weights()]
+        return self.model
+
+    def epsilon(self, step: int, total: int) -> float:
+        cfg = self.config
+        frac = min(step / max(cfg.eps_frac * total, 1), 1.0)
+        return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+    # ------------------------------------------------------------------ I/O
+    def model_bytes(self, scenario: str, extra: dict | None = None) -> bytes:
+        from whsim import __version__
+
+        m = self.sync_model()
+        m.meta = {"scenario": scenario, "seed": self.config.seed, "whsim_version": __version__}
+        return m.to_bytes(extra)
+
+    def checkpoint_bytes(self, scenario: str, extra: dict) -> bytes:
+        import io
+
+        import torch
+
+        data = {
+            "format": "whsim.assign-checkpoint",
+            "config": asdict(self.config),
+            "features": list(FEATURES),
+            "scenario": scenario,
+            "steps": self.steps,
+            "updates": self.updates,
+            "online": self.online.module.state_dict(),
+            "target": self.target.module.state_dict(),
+            "extra": extra,
+        }
+        buf = io.BytesIO()
+        torch.save(data, buf)
+        return buf.getvalue()
+
+    def load_checkpoint(self, path: Path) -> dict:
+        import torch
+
+        data = torch.load(path, map_location="cpu", weights_only=True)
+        self.online.module.load_state_dict(data["online"])
+        self.target.module.load_state_dict(data["target"])
+        self.steps = int(data["steps"])
+        self.updates = int(data["updates"])
+        return dict(data.get("extra", {}))
+
+
+def evaluate_days(
+    model: QModel, scenario: Any, days: list[int], chaining: bool | None = None
+) -> list[int]:
+    """Orders fulfilled by the greedy ``ddqn`` on each of ``days`` (engine, CRN)."""
+    from policies.base import parse_policy_spec
+    from policies.navigation.park import ParkNavigator
+    from whsim.engine import DayEngine
+
+    params = dict(scenario.dispatch.params)
+    if chaining is None:
+        chaining = str(params.get("chaining", "false")).lower() in ("true", "1", "yes", "on")
+    nav = parse_policy_spec(scenario.navigation.policy, scenario.navigation.params).params
+    give_way = str(nav.get("give_way", "true")).lower() in ("true", "1", "yes", "on")
+    out = []
+    for day in days:
+        d = DDQNDispatcher.from_model(model, chaining=chaining)
+        r = DayEngine(scenario, day, d, ParkNavigator(give_way=give_way)).run()
+        out.append(int(r.fulfilled.sum()))
+    return out
+
+
+def train_assign(
+    scenario: Any,
+    steps: int,
+    out: Path,
+    *,
+    seed: int = 0,
+    eval_days: int = 0,
+    eval_horizon: int | None = None,
+    overrides: dict | None = None,
+    resume: bool = False,
+    progress: Callable[[int, int, float, float], None] | None = None,
+    log: Callable[[dict], None] | None = None,
+) -> dict:
+    """Train ``ddqn`` on ``scenario`` for ``steps`` transitions; write ``out/model.pt``.
+
+    Returns a summary dict (steps, days, seconds, evaluation vs asnas-swap).
+    """
+    import torch
+
+    from whsim.atomic import atomic_write_bytes, atomic_write_text
+    from whsim.engine import DayEngine, simulate_day
+
+    torch.set_num_threads(1)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = replace(AssignConfig(), seed=int(seed), **(overrides or {}))
+    trainer = AssignTrainer(cfg, scenario.name)
+    history: list[dict] = []
+    day0 = 0
+    ckpt = out / "checkpoint.pt"
+    if resume and ckpt.is_file():
+        extra = trainer.load_checkpoint(ckpt)
+        history = list(extra.get("history", []))
+        day0 = int(extra.get("days", 0))
+    train_scn = scenario.model_copy(update={"horizon": int(cfg.train_horizon)})
+    chaining = str(scenario.dispatch.params.get("chaining", "false")).lower() == "true"
+    nav = scenario.navigation.params
+    give_way = str(nav.get("give_way", "true")).lower() != "false"
+    from policies.navigation.park import ParkNavigator
+
+    started = time.perf_counter()
+    step0 = trainer.steps
+    k = day0
+
+    def save(final: bool) -> None:
+        extra = {"history": history, "days": k}
+        atomic_write_bytes(ckpt, trainer.checkpoint_bytes(scenario.name, extra))
+        if final:
+            atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra))
+
+    try:
+        while trainer.steps < steps:
+            k += 1
+            trainer.start_day()
+            d = DDQNDispatcher.from_model(trainer.sync_model(), chaining=chaining)
+            d.epsilon = trainer.epsilon(trainer.steps, steps)
+            d.recorder = trainer.record
+            eng = DayEngine(train_scn, TRAIN_DAY_BASE + k, d, ParkNavigator(give_way=give_way))
+            res = eng.run()
+            trainer.end_day()
+            sps = (trainer.steps - step0) / max(time.perf_counter() - started, 1e-9)
+            loss = float(np.mean(trainer.losses[-200:])) if trainer.losses else math.nan
+            row = {
+                "day": k,
+                "step": trainer.steps,
+                "orders": int(res.fulfilled.sum()),
+                "lost": int(res.orders["lost"].sum()),
+                "epsilon": d.epsilon,
+                "td_loss": loss,
+                "steps_per_sec": sps,
+            }
+            history.append(row)
+            if log is not None:
+                log(row)
+            if progress is not None:
+                progress(min(trainer.steps, steps), steps, sps, -row["lost"])
+            save(final=False)
+    except KeyboardInterrupt:
+        save(final=True)
+        raise
+    save(final=True)
+    summary: dict = {
+        "steps": trainer.steps,
+        "days": k,
+        "seconds": time.perf_counter() - started,
+        "history": history,
+    }
+    if eval_days:
+        scn = scenario
+        if eval_horizon is not None:
+            scn = scenario.model_copy(update={"horizon": int(eval_horizon)})
+        days = list(range(1, int(eval_days) + 1))
+        mine = evaluate_days(trainer.sync_model(), scn, days, chaining)
+        base = [int(simulate_day(scn, day, "asnas-swap").fulfilled.sum()) for day in days]
+        diff = np.array(mine) - np.array(base)
+        summary["eval"] = {"days": days, "ddqn": mine, "asnas-swap": base}
+        summary["eval_mean_diff"] = float(diff.mean())
+    lines = [
+        f"# Training report: ddqn (assign) on {scenario.name}",
+        "",
+        f"{trainer.steps:,} transitions over {k} training days "
+        f"(days {TRAIN_DAY_BASE + 1}..{TRAIN_DAY_BASE + k}, {cfg.train_horizon} steps each), "
+        f"{summary['seconds']:.0f} s.",
+        "",
+        "| day | step | orders | lost | epsilon | td_loss |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {h['day']} | {h['step']} | {h['orders']} | {h['lost']} | "
+            f"{h['epsilon']:.3f} | {h['td_loss']:.4f} |"
+            for h in history
+        ),
+    ]
+    if "eval" in summary:
+        ev = summary["eval"]
+        lines += [
+            "",
+            "## Held-out days vs asnas-swap (common random numbers)",
+            "",
+            "| day | ddqn | asnas-swap | diff |",
+            "|---|---|---|---|",
+            *(
+                f"| {d} | {a} | {b} | {a - b:+d} |"
+                for d, a, b in zip(ev["days"], ev["ddqn"], ev["asnas-swap"], strict=True)
+            ),
+            "",
+            f"Mean paired difference: {summary['eval_mean_diff']:+.1f} orders/day.",
+        ]
+    atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
+    return summary
