@@ -31,6 +31,9 @@ EXPERIMENTS: dict[str, str] = {
     "hospital-dqn": "whsim.experiments.hospital_dqn",
     "her-bitflip": "whsim.experiments.her_bitflip",
     "cartpole-sensitivity": "whsim.experiments.cartpole_sensitivity",
+    "maze": "whsim.experiments.maze",
+    "arm-rewards": "whsim.experiments.arm_rewards",
+    "arm-kuka": "whsim.experiments.arm_kuka",
 }
 """CLI name -> module defining ``EXPERIMENT``."""
 
