@@ -120,7 +120,7 @@ class _PuppetNavigator:
         self.dispatcher = dispatcher
 
     def reset(self, view, rng, context) -> None:
-        pass
+        """Nothing to reset: the moves live on the puppet dispatcher."""
 
     def moves(self, view, goals) -> np.ndarray:
         return self.dispatcher.moves

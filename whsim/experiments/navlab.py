@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from whsim.envs.gridnav import DEFAULT_GRID
 from whsim.experiments.base import Progress, no_progress
 
 __all__ = [
@@ -46,18 +47,7 @@ __all__ = [
     "tail_stats",
 ]
 
-SEED001_GRID = """\
-E.....#...
-.##.#.#.#.
-.#..#...#.
-.#.##.###.
-...#......
-.#...##.#.
-.###.#..#.
-...#...##.
-.#.#.#....
-...#...#..
-"""
+SEED001_GRID = DEFAULT_GRID
 """The default environment of seed 001 (our reading of its Figure 1)."""
 
 ALT_GRID = """\
