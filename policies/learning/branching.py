@@ -53,7 +53,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from policies.learning.dqn import DQNConfig
+from policies.learning.dqn import DQNConfig, train_round
 from policies.learning.replay import Batch, ReplayBuffer
 from policies.learning.schedules import Linear
 from whsim.errors import ModelFileError
@@ -335,17 +335,7 @@ class SuperAgent:
         cfg = self.config
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
         self.num_steps += 1
-        loss = None
-        if (
-            self.num_steps >= cfg.learning_starts
-            and self.num_steps % cfg.train_freq == 0
-            and len(self.buffer) >= cfg.batch_size
-        ):
-            losses = [
-                self.train_step(self.buffer.sample(cfg.batch_size))
-                for _ in range(cfg.gradient_steps)
-            ]
-            loss = float(np.mean(losses))
+        loss = train_round(cfg, self.num_steps, self.buffer, self.train_step)
         if self.num_steps % cfg.target_update == 0:
             self.target.load_state_dict(self.online.state_dict())
         return loss

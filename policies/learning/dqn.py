@@ -65,6 +65,7 @@ __all__ = [
     "QNetwork",
     "evaluate",
     "flatten_obs",
+    "train_round",
 ]
 
 FORMAT = "whsim.dqn"
@@ -404,17 +405,7 @@ class DQNAgent:
         """
         cfg = self.config
         self.num_steps += 1
-        loss = None
-        if (
-            self.num_steps >= cfg.learning_starts
-            and self.num_steps % cfg.train_freq == 0
-            and len(self.buffer) >= cfg.batch_size
-        ):
-            losses = [
-                self.train_step(self.buffer.sample(cfg.batch_size))
-                for _ in range(cfg.gradient_steps)
-            ]
-            loss = float(np.mean(losses))
+        loss = train_round(cfg, self.num_steps, self.buffer, self.train_step)
         if cfg.tau is not None or self.num_steps % cfg.target_update == 0:
             self.update_target()
         return loss
@@ -607,6 +598,29 @@ class DQNAgent:
             raise ModelFileError(f"{p}: incompatible DQN model file: {exc}") from exc
         agent.obs_schema = dict(data.get("obs_schema", {}))
         return agent
+
+
+def train_round(
+    config: DQNConfig, num_steps: int, buffer: Any, train_step: Callable[[Batch], float]
+) -> float | None:
+    """The gradient steps due at env step ``num_steps`` (1-based) under ``config``.
+
+    ``config.gradient_steps`` minibatch steps when ``num_steps >= learning_starts``,
+    ``num_steps % train_freq == 0`` and the buffer holds a batch; the one
+    schedule every DQN-style learner here shares (:class:`DQNAgent`, the
+    super-agent of :mod:`policies.learning.branching`).
+
+    Returns:
+        The mean TD loss of those steps, or None if none ran.
+    """
+    if (
+        num_steps < config.learning_starts
+        or num_steps % config.train_freq != 0
+        or len(buffer) < config.batch_size
+    ):
+        return None
+    losses = [train_step(buffer.sample(config.batch_size)) for _ in range(config.gradient_steps)]
+    return float(np.mean(losses))
 
 
 def evaluate(agent: DQNAgent, env: Any, n_episodes: int, seed: int) -> list[float]:
