@@ -385,3 +385,23 @@ def test_bad_model_files(tmp_path: Path) -> None:
     torch.save(data, old)
     with pytest.raises(ModelFileError, match="incompatible"):
         SuperAgent.load(old)
+
+
+def test_loaded_behaviour_table(tiny_trained) -> None:
+    from whsim.cli_train import loaded_behaviour
+
+    tmp, result = tiny_trained
+    agent = SuperAgent.load(result.out / "model.pt")
+    scn = load_scenario(tmp / "tiny.yaml")
+    table = loaded_behaviour(agent, scn, day=1, horizon=200)
+    assert list(table["robot"]) == [1]
+    share = float(table["share_of_ticks_loaded"].iloc[0])
+    assert 0.0 <= share <= 1.0
+    run = simulate(
+        load_scenario(tmp / "tiny.yaml", horizon=200, days=1),
+        f"ddqn-m1:model={result.out / 'model.pt'}",
+    )
+    # The same greedy day in the engine: the deliveries agree.
+    assert int(table["delivered"].sum()) == int(run.days[0].fulfilled.sum())
+    assert (result.out / "behaviour.csv").is_file()
+    assert "Where loaded robots are" in (result.out / "report.md").read_text()

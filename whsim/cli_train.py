@@ -94,6 +94,59 @@ def evaluate_agent(agent: Any, scenario: Any, days: int, horizon: int | None = N
     return _day_means(days_run, "eval_")
 
 
+def loaded_behaviour(agent: Any, scenario: Any, day: int = 1, horizon: int | None = None) -> Any:
+    """Where the greedy super-agent's robots are while they carry an order (one engine day).
+
+    Seed 000 reports that method 3's robots "learned to hold an order near the
+    entrance and never deliver"; this table shows it (or not) for any method.
+    Per robot: share of ticks loaded, mean BFS distance to the nearest entrance
+    while loaded, share of loaded ticks within 2 cells of an entrance, and
+    orders delivered.
+
+    Returns:
+        A pandas frame, one row per robot.
+    """
+    import pandas as pd
+
+    from policies.dispatch.superagent import SuperAgentNavigator
+    from policies.dispatch.superagent import _method_class as method_class
+    from whsim.engine import DayEngine
+    from whsim.world import NO_ORDER
+
+    class _Tracing(SuperAgentNavigator):
+        def moves(self, view: Any, goals: np.ndarray) -> np.ndarray:
+            loaded = view.robot_load != NO_ORDER
+            self.ticks += 1
+            self.loaded_ticks += loaded
+            d = view.layout.entrance_distance[view.robot_cell]
+            self.loaded_dist += np.where(loaded, d, 0)
+            self.near += loaded & (d <= 2)
+            return super().moves(view, goals)
+
+    scn = _eval_scenario(scenario, horizon)
+    nav = _Tracing()
+    n = int(scn.fleet.robots)
+    nav.ticks, nav.loaded_ticks = 0, np.zeros(n, dtype=np.int64)
+    nav.loaded_dist, nav.near = np.zeros(n), np.zeros(n, dtype=np.int64)
+    dispatcher = method_class(agent.method).from_agent(agent)
+    result = DayEngine(scn, day, dispatcher, nav, skip_idle=False).run()
+    loaded = np.maximum(nav.loaded_ticks, 1)
+    return pd.DataFrame(
+        {
+            "robot": np.arange(1, n + 1),
+            "share_of_ticks_loaded": nav.loaded_ticks / max(nav.ticks, 1),
+            "mean_entrance_distance_loaded": np.where(
+                nav.loaded_ticks > 0, nav.loaded_dist / loaded, np.nan
+            ),
+            "share_loaded_within_2_cells": np.where(
+                nav.loaded_ticks > 0, nav.near / loaded, np.nan
+            ),
+            "pickups": result.pickups,
+            "delivered": result.fulfilled,
+        }
+    )
+
+
 def _day_means(days: list, prefix: str) -> dict[str, float]:
     """Mean orders and distance per day, in total and per robot (``robot_1`` ...)."""
     fulfilled = np.mean([d.fulfilled for d in days], axis=0)
@@ -381,6 +434,18 @@ def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) ->
                 f"| {last.get(f'distance_robot_{i}', math.nan):.0f} "
                 f"| {base[f'orders_robot_{i}']:.1f} | {base[f'distance_robot_{i}']:.0f} |"
             )
+    if s.eval_days:
+        from whsim.report.render import markdown_table
+
+        behaviour = loaded_behaviour(agent, scn, 1, s.eval_horizon)
+        atomic_write_csv(out / "behaviour.csv", behaviour, index=False)
+        lines += [
+            "",
+            f"Where loaded robots are, greedy agent, held-out day 1 ({horizon} steps; seed 000's "
+            "method 3 robots held orders near the entrance and never delivered):",
+            "",
+            markdown_table(behaviour, float_format="%.3f"),
+        ]
     lines += [
         "",
         "Seed 000 reports 34 (method 1) and 205 (method 2) orders a day against 3,119 "
@@ -392,7 +457,7 @@ def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) ->
         + s.method
         + ":model="
         + str(out / "model.pt")
-        + "`), `checkpoint.pt` (`--resume`), `log.csv`, `eval.csv`.",
+        + "`), `checkpoint.pt` (`--resume`), `log.csv`, `eval.csv`, `behaviour.csv`.",
         "",
     ]
     return atomic_write_text(out / "report.md", "\n".join(lines))
