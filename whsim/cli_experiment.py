@@ -14,6 +14,7 @@ import dataclasses
 import inspect
 import sys
 import time
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any
@@ -61,10 +62,7 @@ def _option_type(hint: Any) -> tuple[Any, Any]:
     """(CLI type, converter back to the field's type) for a config field's type."""
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
-    if (
-        origin in (typing.Union, getattr(__import__("types"), "UnionType", None))
-        and type(None) in args
-    ):
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
         inner = next(a for a in args if a is not type(None))
         cli, conv = _option_type(inner)
         return cli | None, conv
