@@ -212,6 +212,33 @@ def test_level_1_is_learned(method: str) -> None:
     assert (out["evals"].outcome == "success").mean() >= 0.5
 
 
+def test_method_a_learns_the_curriculum_through_level_3() -> None:
+    """Levels 2 and 3 (the curves and the sharp turns) are learned by method A.
+
+    60 episodes per level, root seed 0 (about 17 s); greedy success measured 1.0
+    at every level. The diagnostics of the report are checked on the way.
+    """
+    from whsim.experiments.maze import _level_summary
+
+    cfg = MazeConfig(method="A", levels=(1, 2, 3), episodes=60, eval_episodes=5, seed=0)
+    levels = _level_summary(cfg, train_curriculum(cfg)).set_index("level")
+    assert (levels.greedy_success_rate >= 0.8).all(), levels.greedy_success_rate.to_dict()
+    assert (levels.decisions_per_tick == 1.0).all()  # method A decides every tick
+    assert (levels.obstacle_q_moved > 0.0).all()
+
+
+def test_replicates_table_has_a_row_per_seed_and_level() -> None:
+    from whsim.experiments.maze import _level_summary, _replicates
+
+    cfg = MazeConfig(method="B", levels=(1,), episodes=3, eval_episodes=1, replicates=3, seed=7)
+    first = _level_summary(cfg, train_curriculum(cfg))
+    table = _replicates(cfg, first, None)
+    assert list(table.seed) == [7, 8, 9] and list(table.level) == [1, 1, 1]
+    assert (table.decisions_per_tick < 1.0).all()  # method B holds actions
+    with pytest.raises(ValueError, match="replicates"):
+        MazeConfig(replicates=0)
+
+
 def test_config_defaults_mirror_the_env_constants() -> None:
     from whsim.envs.maze import GAMMA, Q_INIT, THETA_DEG, UPDATE_INCREMENT
 

@@ -12,11 +12,14 @@ epsilon Eq. 8 (``epsilon_ini * 0.99^episode``,
 ``epsilon_ini`` and the rewards per level from Table I (A) or II (B), and
 optimistic initial Q values.
 
-Seed result: method B solves all three mazes; method A only the first.
+Seed result: method B solves all three mazes; method A only the first. Here
+(100 episodes per level, root seeds 0-3) the reverse: A solves all three, B
+the first (see the README's maze-lab section for what was checked).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -52,10 +55,18 @@ class MazeConfig:
         "Method B's update: 'smdp' (one gamma^k update per held action) or 'tick' "
         "(a one-step update every tick while holding, the seed's literal reading).",
     )
+    alpha_table: str = option(
+        "own",
+        "Whose alpha_ini per level: 'own' (the method's table, the seed's setting), or 'A' / "
+        "'B' to use Table I's / II's (a sensitivity check of the learning rate alone).",
+    )
     bands: int = option(4, "Episode bands per level for the occurrence and path pictures.")
     tail: int = option(20, "Last training episodes of a level used for its success rate.")
     solved_rate: float = option(0.5, "Greedy success rate from which a level counts as solved.")
     seed: int = option(0, "Root seed: SeedSequence(seed) -> learner rng, env seed per level.")
+    replicates: int = option(
+        4, "Root seeds seed, seed+1, ... trained for the robustness table (plots use the first)."
+    )
 
     def __post_init__(self) -> None:
         _check(self)
@@ -66,10 +77,12 @@ def _check(cfg: MazeConfig) -> None:
         raise ValueError(f"method must be 'A' or 'B', got {cfg.method!r}")
     if not cfg.levels or any(lv not in (1, 2, 3) for lv in cfg.levels):
         raise ValueError(f"levels must be a non-empty tuple of 1, 2, 3; got {cfg.levels!r}")
+    if cfg.alpha_table not in ("own", "A", "B"):
+        raise ValueError(f"alpha_table must be 'own', 'A' or 'B', got {cfg.alpha_table!r}")
     if cfg.b_update not in ("smdp", "tick"):
         raise ValueError(f"b_update must be 'smdp' or 'tick', got {cfg.b_update!r}")
-    if cfg.episodes < 1 or cfg.bands < 1 or cfg.eval_episodes < 0:
-        raise ValueError("episodes and bands must be >= 1, eval_episodes >= 0")
+    if cfg.episodes < 1 or cfg.bands < 1 or cfg.eval_episodes < 0 or cfg.replicates < 1:
+        raise ValueError("episodes, bands and replicates must be >= 1, eval_episodes >= 0")
 
 
 def _band_ends(episodes: int, bands: int) -> list[int]:
@@ -85,7 +98,8 @@ def train_curriculum(cfg: MazeConfig, progress: Progress | None = None) -> dict[
         ``episodes`` (DataFrame, one row per training episode), ``evals``
         (DataFrame), ``q_right`` (``(n_episodes, 14)`` right-obstacle Q rows
         after each episode), ``paths`` (``{(level, band): path}``), ``q``
-        (the final table) and ``learner``.
+        (the final table), ``q_levels`` (the table after each level's
+        training) and ``learner``.
     """
     from policies.learning.schedules import ExponentialEpisode, InverseCount
     from policies.learning.tabular import DenseQTable, QLearner
@@ -102,9 +116,10 @@ def train_curriculum(cfg: MazeConfig, progress: Progress | None = None) -> dict[
     learner_ss, env_ss = np.random.SeedSequence(cfg.seed).spawn(2)
     env_seeds = env_ss.generate_state(2 * len(cfg.levels))
     first = LEVEL_PARAMS[(cfg.method, cfg.levels[0])]
+    alpha_of = cfg.method if cfg.alpha_table == "own" else cfg.alpha_table
     learner = QLearner(
         DenseQTable(N_STATES, N_ACTIONS),
-        alpha=InverseCount(first.alpha_ini, cfg.update_increment),
+        alpha=InverseCount(LEVEL_PARAMS[(alpha_of, cfg.levels[0])].alpha_ini, cfg.update_increment),
         gamma=cfg.gamma,
         epsilon=ExponentialEpisode(first.epsilon_ini),
         rng=np.random.default_rng(learner_ss),
@@ -115,12 +130,14 @@ def train_curriculum(cfg: MazeConfig, progress: Progress | None = None) -> dict[
     evals: list[dict[str, Any]] = []
     q_right: list[np.ndarray] = []
     paths: dict[tuple[int, int], np.ndarray] = {}
+    q_levels: dict[int, np.ndarray] = {}
     ends = _band_ends(cfg.episodes, cfg.bands)
     total = len(cfg.levels) * (cfg.episodes + cfg.eval_episodes)
     done = 0
     for li, level in enumerate(cfg.levels):
         p = LEVEL_PARAMS[(cfg.method, level)]
-        learner.alpha = InverseCount(p.alpha_ini, cfg.update_increment)
+        alpha_ini = LEVEL_PARAMS[(alpha_of, level)].alpha_ini
+        learner.alpha = InverseCount(alpha_ini, cfg.update_increment)
         learner.epsilon = ExponentialEpisode(p.epsilon_ini)
         env = MazeEnv(level=level, method=cfg.method, theta_deg=cfg.theta_deg)
         for ep in range(cfg.episodes):
@@ -155,6 +172,7 @@ def train_curriculum(cfg: MazeConfig, progress: Progress | None = None) -> dict[
             done += 1
             if progress is not None:
                 progress(done, total, f"level {level} episode {ep + 1}")
+        q_levels[level] = np.array(learner.table.as_array())
         eval_env = MazeEnv(level=level, method=cfg.method, theta_deg=cfg.theta_deg)
         for ep in range(cfg.eval_episodes):
             res = run_episode(
@@ -177,11 +195,21 @@ def train_curriculum(cfg: MazeConfig, progress: Progress | None = None) -> dict[
         "q_right": np.array(q_right),
         "paths": paths,
         "q": np.array(learner.table.as_array()),
+        "q_levels": q_levels,
         "learner": learner,
     }
 
 
-def _level_summary(cfg: MazeConfig, eps: pd.DataFrame, evals: pd.DataFrame) -> pd.DataFrame:
+def _level_summary(cfg: MazeConfig, out: dict[str, Any]) -> pd.DataFrame:
+    """One row per level: outcomes, greedy success, and two learning diagnostics.
+
+    ``decisions_per_tick`` is how often a new action was chosen (method A:
+    1; method B: the sensor state's change rate). ``obstacle_q_moved`` is the
+    mean ``|Q(s, a) - q_init|`` over the right- and left-obstacle rows after
+    the level's training: how far learning has moved those rows off their
+    optimistic start.
+    """
+    eps, evals = out["episodes"], out["evals"]
     rows = []
     for level in cfg.levels:
         e = eps[eps.level == level]
@@ -203,9 +231,32 @@ def _level_summary(cfg: MazeConfig, eps: pd.DataFrame, evals: pd.DataFrame) -> p
                 if (ev.outcome == "success").any()
                 else None,
                 "solved": bool(greedy >= cfg.solved_rate),
+                "decisions_per_tick": float(e.decisions.sum() / max(int(e.ticks.sum()), 1)),
+                "obstacle_q_moved": float(np.abs(out["q_levels"][level][1:3] - cfg.q_init).mean()),
             }
         )
     return pd.DataFrame(rows)
+
+
+def _replicates(cfg: MazeConfig, first: pd.DataFrame, progress: Progress | None) -> pd.DataFrame:
+    """The per-level summary over root seeds ``seed .. seed + replicates - 1``.
+
+    ``first`` is the summary of ``cfg.seed`` (already trained for the plots).
+    """
+    frames = [first.assign(seed=cfg.seed)]
+    for k in range(1, cfg.replicates):
+        rcfg = dataclasses.replace(cfg, seed=cfg.seed + k)
+
+        def seed_progress(done: int, total: int, what: str, s: int = rcfg.seed) -> None:
+            if progress is not None:
+                progress(done, total, f"seed {s}: {what}")
+
+        frames.append(
+            _level_summary(rcfg, train_curriculum(rcfg, seed_progress)).assign(seed=rcfg.seed)
+        )
+    cols = ["seed", "level", "successes", "collisions", "timeouts", "greedy_success_rate"]
+    cols += ["solved", "decisions_per_tick", "obstacle_q_moved"]
+    return pd.concat(frames, ignore_index=True)[cols]
 
 
 def _bands_table(eps: pd.DataFrame) -> pd.DataFrame:
@@ -236,6 +287,7 @@ def _figures(cfg: MazeConfig, out: dict[str, Any]) -> dict[str, bytes]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FixedLocator, NullLocator
 
     from whsim.envs.maze import ACTION_NAMES, draw_maze
     from whsim.experiments.base import figure_png
@@ -250,6 +302,11 @@ def _figures(cfg: MazeConfig, out: dict[str, Any]) -> dict[str, bytes]:
     ax.plot(x, eps.reward, color="tab:orange", lw=1, label="total reward")
     ax.plot(x, rolling(eps.reward.to_numpy(), 10), "b--", lw=1.3, label="moving average (10)")
     ax.set_yscale("symlog", linthresh=1000)
+    # Ticks only at 0 and +-10^k outside the linear band, so the labels never overlap.
+    top = max(float(np.abs(eps.reward).max()), 1000.0)
+    decades = [10.0**k for k in range(3, int(np.ceil(np.log10(top))) + 1)]
+    ax.yaxis.set_major_locator(FixedLocator([-d for d in decades[::-1]] + [0.0] + decades))
+    ax.yaxis.set_minor_locator(NullLocator())
     ax.set_xlabel("episode")
     ax.set_ylabel("total reward (symlog)")
     ax.set_title(f"Method {cfg.method} rewards (seed 004 Fig. {fig_no[0]})")
@@ -340,7 +397,8 @@ def run(config: MazeConfig, progress: Progress) -> ExperimentReport:
     cfg = config
     out = train_curriculum(cfg, progress)
     eps, evals = out["episodes"], out["evals"]
-    levels = _level_summary(cfg, eps, evals)
+    levels = _level_summary(cfg, out)
+    robust = _replicates(cfg, levels, progress)
     bands = _bands_table(eps)
     figs = _figures(cfg, out)
     solved = [int(r.level) for r in levels.itertuples() if r.solved]
@@ -357,13 +415,27 @@ def run(config: MazeConfig, progress: Progress) -> ExperimentReport:
                     f"{r.successes}/{r.episodes} training successes"
                 ),
                 "agrees": bool(r.solved == (r.level in seed_solves)),
+                f"solved over {cfg.replicates} seeds": (
+                    f"{int(robust[robust.level == r.level].solved.sum())}/{cfg.replicates}"
+                ),
             }
             for r in levels.itertuples()
         ]
     )
+    by_level = robust.groupby("level", sort=False)
+    robust_text = "; ".join(
+        f"level {lv} solved with {int(g.solved.sum())}/{len(g)} seeds "
+        f"(greedy success {100 * g.greedy_success_rate.mean():.0f}% on average)"
+        for lv, g in by_level
+    )
     params = pd.DataFrame(
         [{"level": lv, **vars(LEVEL_PARAMS[(cfg.method, lv)])} for lv in cfg.levels]
     )
+    table_name = f"Table {'I' if cfg.method == 'A' else 'II'} values used"
+    if cfg.alpha_table not in ("own", cfg.method):
+        params["alpha_ini"] = [LEVEL_PARAMS[(cfg.alpha_table, lv)].alpha_ini for lv in cfg.levels]
+        other = "I" if cfg.alpha_table == "A" else "II"
+        table_name += f", with alpha_ini from Table {other} (alpha_table={cfg.alpha_table})"
     actions = pd.DataFrame(
         [
             {"action": i, "name": n, "v_left_m_s": vl, "v_right_m_s": vr}
@@ -385,6 +457,7 @@ def run(config: MazeConfig, progress: Progress) -> ExperimentReport:
             f"{r.timeouts} timeouts in training; greedy {100 * r.greedy_success_rate:.0f}%."
             for r in levels.itertuples()
         )
+        + f" Over root seeds {cfg.seed}..{cfg.seed + cfg.replicates - 1}: {robust_text}."
         + f" Wall time {wall:.0f} s."
     )
     mazes = ", ".join(f"level {lv} {make_maze(lv).length:.1f} m" for lv in cfg.levels)
@@ -422,17 +495,26 @@ def run(config: MazeConfig, progress: Progress) -> ExperimentReport:
             "Setup",
             setup,
             tables=[
-                ("level_params", params, f"Table {'I' if cfg.method == 'A' else 'II'} values used"),
+                ("level_params", params, table_name),
                 ("actions", actions, "The 14 actions (wheel ground speeds, chosen)"),
             ],
         ),
         Section(
             "Seed 004 against this run",
             "Solved = greedy (epsilon 0, no learning) success rate over the evaluation episodes "
-            f"after the level's training >= {cfg.solved_rate:.0%}.",
+            f"after the level's training >= {cfg.solved_rate:.0%}. The plots below are root "
+            f"seed {cfg.seed}; the replicates table trains the same curriculum from "
+            f"{cfg.replicates} root seeds.\n\n"
+            "Diagnostics per level: decisions_per_tick is how often a new action was chosen "
+            "(method A always 1; method B the rate at which the sensor state changed), and "
+            "obstacle_q_moved the mean |Q(s, a) - q_init| of the right- and left-obstacle rows "
+            "after the level: how far learning has moved the rows that steer away from walls "
+            "off their optimistic start. Under method B each decision gets one update at the "
+            "Table II learning rate, which is 8-10 times smaller than Table I's.",
             tables=[
                 ("seed_vs_measured", seed_vs, "Seed 004's result and ours"),
                 ("levels", levels, "Per level"),
+                ("replicates", robust, "Per level and root seed (robustness)"),
             ],
         ),
         Section(
