@@ -150,3 +150,56 @@ def test_short_training_is_deterministic(tmp_path):
     for w0, w1 in zip(runs[0].weights, runs[1].weights, strict=True):
         np.testing.assert_array_equal(w0, w1)
     assert runs[0].meta["scenario"] == "seed-replica" and runs[0].meta["seed"] == 5
+
+
+def test_decline_budget_makes_the_matching_serve_before_declining():
+    # Two robots, two orders; both robots score "stay" (column 2) highest.
+    q = np.array([[0.1, 0.2, 5.0], [0.3, 0.1, 4.0]])
+    mask = np.ones((2, 3), dtype=bool)
+    keys = np.array([[10, 11, -2], [10, 11, -3]])
+    excl = np.array([[True, True, False], [True, True, False]])
+    declines = np.array([[False, False, True], [False, False, True]])
+    assert greedy_match(q, mask, keys, excl).tolist() == [2, 2]  # no budget: both decline
+    assert greedy_match(q, mask, keys, excl, declines, 1).tolist() == [2, 0]  # one serves
+    assert greedy_match(q, mask, keys, excl, declines, 0).tolist() == [1, 0]  # both serve
+    # A robot with no work left still declines, whatever the budget.
+    solo = greedy_match(
+        q[:, [0, 2]], mask[:, :2], keys[:, [0, 2]], excl[:, [0, 2]], declines[:, [0, 2]], 0
+    )
+    assert solo.tolist() == [1, 0]
+
+
+def _stay_lover() -> QModel:
+    """A scorer that always prefers staying (the last weight reads ``is_stay``)."""
+    cfg = AssignConfig(k_orders=3, n_park=2, hidden=8)
+    w = [np.zeros_like(x) for x in QModel.init(cfg, np.random.default_rng(0))]
+    w[0][FEATURES.index("is_stay"), 0] = 1.0
+    w[2][0, 0] = 1.0
+    w[4][0, 0] = 1.0
+    return QModel(w, cfg, {})
+
+
+def test_bounded_decline_rule_serves_overdue_orders():
+    world = _world(2)  # orders 0..3 arrived at t = 0..3, now = 5
+    d = DDQNDispatcher.from_model(_stay_lover(), max_decline_age=np.inf)
+    d.reset(world.view, np.random.default_rng(0), _ctx())
+    assert (d.assign(world.view) == -1).all()  # free declining: nobody serves
+    d = DDQNDispatcher.from_model(_stay_lover(), max_decline_age=20.0)
+    d.reset(world.view, np.random.default_rng(0), _ctx())
+    assert (d.assign(world.view) == -1).all()  # nothing overdue yet: declining allowed
+    world.now = 2.5 + 20.0  # orders 0, 1 and 2 are overdue now
+    d.reset(world.view, np.random.default_rng(0), _ctx())
+    a = d.assign(world.view)
+    assert (a >= 0).all() and len(set(a.tolist())) == 2
+
+
+def test_default_model_is_chosen_by_scenario(tmp_path):
+    assert default_model_path("aisles") == default_model_path()
+    own = default_model_path("seed-replica-congested")
+    assert own.name in ("ddqn-seed-replica-congested.pt", "ddqn-seed-replica.pt")
+    d = make_dispatcher("ddqn")
+    world = _world()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        d.reset(world.view, np.random.default_rng(0), _ctx("seed-replica-congested"))
+    assert d.model.meta["path"] == str(own)

@@ -106,9 +106,21 @@ N_FEATURES = len(FEATURES)
 
 MODELS = Path(__file__).parent / "models"
 
+DEFAULT_MAX_DECLINE_AGE = 20.0
+"""Steps an order may wait while a free robot declines it (the bounded-decline rule)."""
 
-def default_model_path() -> Path:
-    """The shipped model: ``policies/dispatch/models/ddqn-seed-replica.pt``."""
+
+def default_model_path(scenario: str | None = None) -> Path:
+    """The shipped model for ``scenario``: ``policies/dispatch/models/ddqn-<scenario>.pt``.
+
+    Scenarios without a model of their own (``aisles``, user scenarios) get
+    the ``seed-replica`` model, which is how ``ddqn`` generalises without
+    retraining.
+    """
+    if scenario:
+        own = MODELS / f"ddqn-{scenario}.pt"
+        if own.is_file():
+            return own
     return MODELS / "ddqn-seed-replica.pt"
 
 
@@ -227,7 +239,12 @@ class QModel:
 
 # ----------------------------------------------------------------- matching
 def greedy_match(
-    q: np.ndarray, mask: np.ndarray, keys: np.ndarray, exclusive: np.ndarray
+    q: np.ndarray,
+    mask: np.ndarray,
+    keys: np.ndarray,
+    exclusive: np.ndarray,
+    declines: np.ndarray | None = None,
+    budget: int | None = None,
 ) -> np.ndarray:
     """Candidate chosen per robot: highest score first, each exclusive key once.
 
@@ -236,6 +253,10 @@ def greedy_match(
         mask: ``(R, C)`` valid candidates (each row has at least one: stay).
         keys: ``(R, C)`` what a candidate takes (an order id or a park cell code).
         exclusive: ``(R, C)`` whether the candidate's key may go to one robot only.
+        declines: ``(R, C)`` candidates that decline work (park, stay).
+        budget: How many robots may take a declining candidate while another
+            candidate of theirs is still free (``None``: any number). A robot
+            whose other candidates are all taken may still decline.
 
     Returns:
         ``(R,)`` the column chosen for each robot.
@@ -243,10 +264,13 @@ def greedy_match(
     r, c = q.shape
     out = np.full(r, -1, dtype=np.int64)
     flat = np.where(mask, q, -np.inf).ravel()
-    order = np.argsort(-flat, kind="stable")
+    order = np.argsort(-flat, kind="stable").tolist()
     taken: set[int] = set()
     left = r
-    for idx in order.tolist():
+    limited = declines is not None and budget is not None
+    spent = 0
+    skipped: list[int] = []
+    for idx in order:
         if flat[idx] == -np.inf:
             break
         i, j = divmod(idx, c)
@@ -256,11 +280,25 @@ def greedy_match(
             k = int(keys[i, j])
             if k in taken:
                 continue
-            taken.add(k)
+        if limited and declines[i, j] and spent >= budget:
+            skipped.append(idx)  # over budget: look for work first
+            continue
+        if exclusive[i, j]:
+            taken.add(int(keys[i, j]))
+        if limited and declines[i, j]:
+            spent += 1
         out[i] = j
         left -= 1
         if left == 0:
-            break
+            return out
+    # Robots left with no free work candidate decline after all (best first).
+    for idx in skipped:
+        i, j = divmod(idx, c)
+        if out[i] >= 0 or (exclusive[i, j] and int(keys[i, j]) in taken):
+            continue
+        if exclusive[i, j]:
+            taken.add(int(keys[i, j]))
+        out[i] = j
     return out
 
 
@@ -298,27 +336,47 @@ class DDQNDispatcher:
     """Learned assignment dispatcher: an MLP scores robot-order/park pairs, a matching picks.
 
     Args:
-        model: Model file (default: the shipped ``ddqn-seed-replica.pt``).
+        model: Model file (default: the shipped model of the scenario being
+            run, see :func:`default_model_path`).
         chaining: Let a loaded robot take its next order, costed through the
             entrance where it drops off.
+        max_decline_age: The bounded-decline rule: a free robot may park or
+            stay instead of serving only while no waiting order is older than
+            this many steps (one fewer decliner per overdue order); ``inf``
+            lets the network decline freely.
     """
 
     name: ClassVar[str] = "ddqn"
     needs_every_tick: ClassVar[bool] = True
     navigator: ClassVar[str] = "park"
 
-    def __init__(self, model: str = "", chaining: bool = False) -> None:
+    def __init__(
+        self,
+        model: str = "",
+        chaining: bool = False,
+        max_decline_age: float = DEFAULT_MAX_DECLINE_AGE,
+    ) -> None:
         self.chaining = chaining
-        self.model = QModel.load(model or default_model_path())
+        self.max_decline_age = float(max_decline_age)
+        # Without ``model`` the shipped model is chosen at reset, by scenario.
+        self._model_given = bool(model)
+        self.model = QModel.load(model) if model else QModel.load(default_model_path())
         self.epsilon = 0.0
         self.recorder: Any = None  # the trainer's callback (decision(Decision))
         self.park_target = np.empty(0, dtype=np.int64)
 
     @classmethod
-    def from_model(cls, model: QModel, chaining: bool = False) -> DDQNDispatcher:
+    def from_model(
+        cls,
+        model: QModel,
+        chaining: bool = False,
+        max_decline_age: float = DEFAULT_MAX_DECLINE_AGE,
+    ) -> DDQNDispatcher:
         """A dispatcher around an in-memory model (training and evaluation)."""
         self = cls.__new__(cls)
         self.chaining = chaining
+        self.max_decline_age = float(max_decline_age)
+        self._model_given = True
         self.model = model
         self.epsilon = 0.0
         self.recorder = None
@@ -327,6 +385,10 @@ class DDQNDispatcher:
 
     # ------------------------------------------------------------- day start
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        if not self._model_given:
+            path = default_model_path(context.scenario_name)
+            if self.model.meta.get("path") != str(path):
+                self.model = QModel.load(path)
         meta = self.model.meta
         path = meta.get("path", "model")
         trained_on = meta.get("scenario")
@@ -502,7 +564,8 @@ class DDQNDispatcher:
             hit = keys[rows] == under[rows, None]
             mask[rows] &= hit
             q[rows] = np.where(hit, np.inf, q[rows])
-        chosen = greedy_match(q, mask, keys, excl)
+        declines, budget = self._decline_budget(view, robots, keys, mask)
+        chosen = greedy_match(q, mask, keys, excl, declines, budget)
         for row, (i, j) in enumerate(zip(robots.tolist(), chosen.tolist(), strict=True)):
             key = int(keys[row, j])
             if key >= 0:
@@ -514,6 +577,30 @@ class DDQNDispatcher:
         if self.recorder is not None:
             self.recorder(Decision(float(view.now), robots, feats, mask, chosen, self.hazard))
         return a
+
+    def _decline_budget(
+        self, view: WorldView, robots: np.ndarray, keys: np.ndarray, mask: np.ndarray
+    ) -> tuple[np.ndarray | None, int | None]:
+        """Which candidates decline work, and how many empty robots may decline.
+
+        The bounded-decline rule: an empty robot may park or stay while orders
+        wait (anticipation), but never while an order older than
+        ``max_decline_age`` seconds waits for it: the budget is the number of
+        empty deciding robots less the number of such overdue orders. Without
+        it a learned scorer that prefers parking in states it never saw in
+        training (a backlog) feeds its own backlog, and the day collapses.
+        """
+        limit = self.max_decline_age
+        if not np.isfinite(limit):
+            return None, None
+        orders = view.waiting_orders()
+        if len(orders) == 0:
+            return None, None
+        overdue = int(np.count_nonzero(float(view.now) - view.order_arrival[orders] > limit))
+        empty = int(np.count_nonzero(view.robot_load[robots] == NO_ORDER))
+        # Park cells and stay; a loaded (chaining) robot's stay is its drop-off.
+        declines = (keys < -1) & mask & (view.robot_load[robots] == NO_ORDER)[:, None]
+        return declines, max(empty - overdue, 0)
 
     def _hazard(self, view: WorldView, rates: np.ndarray) -> float:
         """Expected lost arrivals per step while the waiting orders wait."""
