@@ -203,3 +203,31 @@ def test_default_model_is_chosen_by_scenario(tmp_path):
         warnings.simplefilter("ignore")
         d.reset(world.view, np.random.default_rng(0), _ctx("seed-replica-congested"))
     assert d.model.meta["path"] == str(own)
+
+
+def test_training_validates_periodically_and_keeps_the_best(tmp_path):
+    from policies.learning.assign import VALIDATION_DAY0, train_assign
+
+    scn = load_scenario("seed-replica")
+    over = {"train_horizon": 600, "warmup": 50, "buffer": 2000, "target_every": 20}
+    summary = train_assign(
+        scn,
+        300,
+        tmp_path,
+        seed=1,
+        overrides=over,
+        eval_every=100,
+        eval_horizon=600,
+        val_days=1,
+        command="whsim train seed-replica --method assign",
+    )
+    val = summary["validation"]
+    assert len(val) >= 2 and all(v["step"] >= 100 for v in val)
+    assert [v["asnas-swap"] for v in val] == [val[0]["asnas-swap"]] * len(val)  # same days
+    best = max(v["mean_diff"] for v in val)
+    assert QModel.load(tmp_path / "best.pt").meta["scenario"] == "seed-replica"
+    for name in ("validation.csv", "learning_curve.png", "model.pt", "report.md"):
+        assert (tmp_path / name).is_file(), name
+    report = (tmp_path / "report.md").read_text()
+    assert f"Validation days {VALIDATION_DAY0}..{VALIDATION_DAY0}" in report
+    assert f"({best:+.1f}/day)" in report and "Command: `whsim train" in report

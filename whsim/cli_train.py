@@ -503,7 +503,9 @@ def train(
     if (target / "model.pt").exists() and not (resume or force):
         raise WhsimError(f"{target} holds a model; pass --resume to continue or --force")
     if method == "assign":
-        _train_assign_cli(scenario, steps, target, seed, resume, eval_days, eval_horizon)
+        _train_assign_cli(
+            scenario, steps, target, seed, resume, eval_days, eval_horizon, eval_every
+        )
         return
     s = TrainSettings(
         scenario=scenario,
@@ -578,8 +580,14 @@ def _train_assign_cli(
     resume: bool,
     eval_days: int,
     eval_horizon: int | None,
+    eval_every: int = 0,
 ) -> None:
-    """``--method assign``: train the ``ddqn`` dispatcher (:mod:`policies.learning.assign`)."""
+    """``--method assign``: train the ``ddqn`` dispatcher (:mod:`policies.learning.assign`).
+
+    ``--eval-every K`` scores the greedy model every K transitions on
+    validation days (501, 502, 503) and keeps the best as ``DIR/best.pt``;
+    ``--eval-days N`` scores the final model on test days 1..N at the end.
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from policies.learning.assign import train_assign
@@ -616,8 +624,10 @@ def _train_assign_cli(
                 seed=seed,
                 eval_days=eval_days,
                 eval_horizon=eval_horizon,
+                eval_every=eval_every,
                 resume=resume,
                 progress=progress,
+                command=" ".join(["whsim", *sys.argv[1:]]),
                 log=lambda row: logger.log(row, step=int(row["step"]), kind="episode"),
             )
     except KeyboardInterrupt:

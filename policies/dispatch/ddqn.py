@@ -106,8 +106,15 @@ N_FEATURES = len(FEATURES)
 
 MODELS = Path(__file__).parent / "models"
 
-DEFAULT_MAX_DECLINE_AGE = 20.0
-"""Steps an order may wait while a free robot declines it (the bounded-decline rule)."""
+DEFAULT_MAX_DECLINE_AGE = 0.0
+"""Steps an order may wait while a free robot declines it (the bounded-decline rule).
+
+Chosen on validation days 501-505 (never the reported test days 1-10): the
+mean paired gain over asnas-swap was +43.4 orders a day on ``seed-replica`` at
+0, -11.8 at 5, -27.2 at 20 and -449 (a collapsed day) unbounded; on
+``seed-replica-congested`` +73.0 at 0, +18.0 at 5 and -3.2 at 20. At 0 a free
+robot parks only when it is spare: more free robots than waiting orders.
+"""
 
 
 def default_model_path(scenario: str | None = None) -> Path:

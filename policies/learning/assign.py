@@ -11,9 +11,13 @@ target is copied every ``target_every`` updates). Robots share the network and
 the reward.
 
 Training days are ``1_000_000 + k`` (k = 1, 2, ...), ``train_horizon`` steps
-each, so the evaluation days ``1..K`` are never trained on. A "step" is one
-robot decision (one transition). Checkpoints are written atomically after
-every training day, at the end and on Ctrl-C.
+each, so the evaluation days ``1..K`` are never trained on. With
+``eval_every``, the greedy model is scored every that many steps on
+**validation** days ``501, 502, ...`` (:data:`VALIDATION_DAY0`; neither
+training nor test days) against asnas-swap on the same days, and the best
+scoring model is kept as ``best.pt``. A "step" is one robot decision (one
+transition). Checkpoints are written atomically after every training day, at
+the end and on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -36,10 +40,12 @@ from policies.dispatch.ddqn import (
     QModel,
 )
 
-__all__ = ["TRAIN_DAY_BASE", "AssignTrainer", "evaluate_days", "train_assign"]
+__all__ = ["TRAIN_DAY_BASE", "VALIDATION_DAY0", "AssignTrainer", "evaluate_days", "train_assign"]
 
 TRAIN_DAY_BASE = 1_000_000
 """Training day k is day ``TRAIN_DAY_BASE + k`` of the scenario (never an evaluation day)."""
+VALIDATION_DAY0 = 501
+"""First validation day (model selection); test days are ``1..K``."""
 
 
 class _Net:
@@ -266,12 +272,33 @@ def train_assign(
     seed: int = 0,
     eval_days: int = 0,
     eval_horizon: int | None = None,
+    eval_every: int = 0,
+    val_days: int = 3,
     overrides: dict | None = None,
     resume: bool = False,
     progress: Callable[[int, int, float, float], None] | None = None,
     log: Callable[[dict], None] | None = None,
+    command: str = "",
 ) -> dict:
     """Train ``ddqn`` on ``scenario`` for ``steps`` transitions; write ``out/model.pt``.
+
+    Args:
+        scenario: The resolved scenario.
+        steps: Transitions (robot decisions) to train for.
+        out: Output folder (``model.pt``, ``checkpoint.pt``, ``report.md``,
+            ``learning_curve.png``; ``best.pt`` and ``validation.csv`` with
+            ``eval_every``).
+        seed: Training seed.
+        eval_days: Test days ``1..eval_days`` scored at the end (0: none).
+        eval_horizon: Steps per evaluation day (default: the scenario's).
+        eval_every: Score the greedy model every this many steps on
+            ``val_days`` validation days (0: never).
+        val_days: Validation days per periodic evaluation.
+        overrides: :class:`AssignConfig` fields to change.
+        resume: Continue ``out/checkpoint.pt``.
+        progress: ``progress(step, total, steps_per_sec, recent_return)``.
+        log: Called with each training day's row.
+        command: The command line, for the report.
 
     Returns a summary dict (steps, days, seconds, evaluation vs asnas-swap).
     """
@@ -301,12 +328,35 @@ def train_assign(
     started = time.perf_counter()
     step0 = trainer.steps
     k = day0
+    val_scn = scenario
+    if eval_horizon is not None:
+        val_scn = scenario.model_copy(update={"horizon": int(eval_horizon)})
+    val = list(range(VALIDATION_DAY0, VALIDATION_DAY0 + int(val_days)))
+    val_base: list[int] = []
+    validation: list[dict] = []
+    best = -math.inf
+    next_eval = (trainer.steps // eval_every + 1) * eval_every if eval_every else math.inf
 
     def save(final: bool) -> None:
-        extra = {"history": history, "days": k}
+        extra = {"history": history, "days": k, "validation": validation}
         atomic_write_bytes(ckpt, trainer.checkpoint_bytes(scenario.name, extra))
         if final:
             atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra))
+
+    def validate() -> None:
+        nonlocal best
+        if not val_base:
+            for d in val:
+                val_base.append(int(simulate_day(val_scn, d, "asnas-swap").fulfilled.sum()))
+        mine = evaluate_days(trainer.sync_model(), val_scn, val, chaining)
+        diff = float(np.mean(np.array(mine) - np.array(val_base)))
+        row = {"step": trainer.steps, "day": k, "ddqn": float(np.mean(mine))}
+        row |= {"asnas-swap": float(np.mean(val_base)), "mean_diff": diff}
+        validation.append(row)
+        if diff > best:
+            best = diff
+            extra = {"history": history, "days": k, "validation": validation}
+            atomic_write_bytes(out / "best.pt", trainer.model_bytes(scenario.name, extra))
 
     try:
         while trainer.steps < steps:
@@ -334,6 +384,9 @@ def train_assign(
                 log(row)
             if progress is not None:
                 progress(min(trainer.steps, steps), steps, sps, -row["lost"])
+            if trainer.steps >= next_eval or (eval_every and trainer.steps >= steps):
+                validate()
+                next_eval = (trainer.steps // eval_every + 1) * eval_every
             save(final=False)
     except KeyboardInterrupt:
         save(final=True)
@@ -344,7 +397,15 @@ def train_assign(
         "days": k,
         "seconds": time.perf_counter() - started,
         "history": history,
+        "validation": validation,
     }
+    if validation:
+        import pandas as pd
+
+        from whsim.atomic import atomic_write_csv
+
+        atomic_write_csv(out / "validation.csv", pd.DataFrame(validation))
+    _learning_curve(out, history, validation)
     if eval_days:
         scn = scenario
         if eval_horizon is not None:
@@ -358,9 +419,12 @@ def train_assign(
     lines = [
         f"# Training report: ddqn (assign) on {scenario.name}",
         "",
+        *([f"Command: `{command}`", ""] if command else []),
         f"{trainer.steps:,} transitions over {k} training days "
         f"(days {TRAIN_DAY_BASE + 1}..{TRAIN_DAY_BASE + k}, {cfg.train_horizon} steps each), "
-        f"{summary['seconds']:.0f} s.",
+        f"{summary['seconds']:.0f} s. Config: `{asdict(cfg)}`.",
+        "",
+        "![learning curve](learning_curve.png)",
         "",
         "| day | step | orders | lost | epsilon | td_loss |",
         "|---|---|---|---|---|---|",
@@ -370,6 +434,21 @@ def train_assign(
             for h in history
         ),
     ]
+    if validation:
+        top = max(validation, key=lambda v: v["mean_diff"])
+        lines += [
+            "",
+            f"## Validation days {val[0]}..{val[-1]} vs asnas-swap (model selection)",
+            "",
+            "| step | ddqn | asnas-swap | mean diff |",
+            "|---|---|---|---|",
+            *(
+                f"| {v['step']} | {v['ddqn']:.1f} | {v['asnas-swap']:.1f} | {v['mean_diff']:+.1f} |"
+                for v in validation
+            ),
+            "",
+            f"Best: step {top['step']} ({top['mean_diff']:+.1f}/day), saved as `best.pt`.",
+        ]
     if "eval" in summary:
         ev = summary["eval"]
         lines += [
@@ -387,3 +466,40 @@ def train_assign(
         ]
     atomic_write_text(out / "report.md", "\n".join(lines) + "\n")
     return summary
+
+
+def _learning_curve(out: Path, history: list[dict], validation: list[dict]) -> None:
+    """``learning_curve.png``: orders and lost per training day, validation gain per eval."""
+    if not history:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from whsim.atomic import atomic_write_bytes
+    from whsim.experiments.base import figure_png
+
+    steps = [h["step"] for h in history]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(steps, [h["orders"] for h in history], color="tab:green", lw=1, label="orders")
+    ax.plot(steps, [h["lost"] for h in history], color="tab:red", lw=1, label="lost")
+    ax.set_xlabel("transitions (robot decisions)")
+    ax.set_ylabel("per training day (epsilon-greedy)")
+    ax.set_title("ddqn (assign) training")
+    handles, labels = ax.get_legend_handles_labels()
+    if validation:
+        ax2 = ax.twinx()
+        ax2.plot(
+            [v["step"] for v in validation],
+            [v["mean_diff"] for v in validation],
+            "bo--",
+            ms=4,
+            label="validation: ddqn - asnas-swap",
+        )
+        ax2.axhline(0.0, color="blue", lw=0.6, ls=":")
+        ax2.set_ylabel("validation orders/day over asnas-swap")
+        h2, l2 = ax2.get_legend_handles_labels()
+        handles, labels = handles + h2, labels + l2
+    ax.legend(handles, labels, loc="center right", fontsize=8)
+    atomic_write_bytes(out / "learning_curve.png", figure_png(fig))

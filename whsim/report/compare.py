@@ -334,7 +334,7 @@ class _Context:
         )
 
 
-_TOTAL_FORMATS = {"Utilisation": "%.3f", "Wait (steps)": "%.2f"}
+_TOTAL_FORMATS = {"Utilisation": "%.3f", "Wait (steps)": "%.2f", "Fraction of bound": "%.3f"}
 
 
 def _compare_md(ctx: _Context) -> str:
