@@ -231,3 +231,22 @@ def test_training_validates_periodically_and_keeps_the_best(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert f"Validation days {VALIDATION_DAY0}..{VALIDATION_DAY0}" in report
     assert f"({best:+.1f}/day)" in report and "Command: `whsim train" in report
+
+
+def test_run_model_option(tmp_path, capsys):
+    from whsim.cli import main
+
+    def cli(args: list[str]) -> int:
+        try:
+            main(args)
+        except SystemExit as exc:
+            return int(exc.code or 0)
+        return 0
+
+    model = default_model_path()
+    out = tmp_path / "run"
+    args = ["--quiet", "run", "seed-replica", "--days", "1", "--horizon", "300"]
+    assert cli([*args, "--policy", "ddqn", "--model", str(model), "--out", str(out)]) == 0
+    assert f"ddqn:model={model}" in (out / "run.json").read_text()
+    assert cli([*args, "--policy", "asnas", "--model", str(model), "--out", str(out)]) == 2
+    assert "takes no model file" in capsys.readouterr().err

@@ -168,6 +168,10 @@ def run(
     horizon: HorizonOpt = None,
     out_dir: OutOpt = None,
     force: ForceOpt = False,
+    model: Annotated[
+        Path | None,
+        typer.Option("--model", help="Model file of a learned dispatcher (its model= parameter)."),
+    ] = None,
 ) -> None:
     """Simulate days of a scenario under one policy and write its report."""
     from whsim.engine import policy_label, resolve_policies, scenario_navigator
@@ -175,6 +179,8 @@ def run(
 
     scn = _load(scenario, seed, horizon, days)
     d_spec, n_spec = resolve_policies(scn, policy, navigator)
+    if model is not None:
+        d_spec = _with_model(d_spec, model)
     label = policy_label(d_spec, n_spec, scenario_navigator(scn))
     from whsim.report.compare import run_folder_name
 
@@ -192,6 +198,18 @@ def run(
     if not OPTS.quiet:
         print_run(result, out)
         out.print(f"Report: {target / 'report.md'}")
+
+
+def _with_model(spec: Any, model: Path) -> Any:
+    """``spec`` with ``model=PATH``; a clear error if its dispatcher takes no model file."""
+    from policies.base import PolicySpec, policy_params
+
+    if "model" not in policy_params("dispatcher", spec.name):
+        raise WhsimError(
+            f"--model: dispatcher {spec.name!r} takes no model file; use a learned one, "
+            "e.g. --policy ddqn or --policy ddqn-m1"
+        )
+    return PolicySpec(spec.name, {**spec.params, "model": str(model)})
 
 
 ExecutorOpt = Annotated[
