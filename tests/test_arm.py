@@ -265,6 +265,92 @@ def test_convergence_needs_success_to_the_end() -> None:
     from whsim.experiments.arm_kuka import converged
 
     rows = [(5, 1.0), (10, 0.0), (15, 1.0), (20, 0.95)]
-    evals = [{"epoch": e, "greedy_success": g, "train_s": float(e)} for e, g in rows]
+    evals = [{"epoch": e, "policy_success": g, "train_s": float(e)} for e, g in rows]
     assert converged(evals, 0.9) == (15, 15.0)
     assert converged(evals[:2], 0.9) == (None, None)
+
+
+def test_seed_settings_have_no_deviations_and_defaults_list_theirs() -> None:
+    from whsim.experiments.arm_kuka import SEED_SETTINGS, ArmKukaConfig, deviations
+
+    assert deviations(ArmKukaConfig(**SEED_SETTINGS)).empty
+    listed = set(deviations(ArmKukaConfig())["option"])
+    assert {"reinforce_epochs", "dqn_loss", "dqn_reward_scale", "dqn_keep_epochs"} <= listed
+    assert "reinforce_lr" not in listed and "gamma" not in listed
+
+
+def test_best_checkpoint_is_a_copy_of_the_best_evaluation() -> None:
+    import torch
+
+    from policies.learning.reinforce import ReinforceAgent, ReinforceConfig
+    from whsim.experiments.arm_kuka import _Best
+
+    agent = ReinforceAgent(11, 243, ReinforceConfig(hidden_sizes=(4,), seed=0))
+    best = _Best()
+    best.offer(agent, 5, 0.5)
+    with torch.no_grad():
+        next(agent.policy.parameters()).add_(1.0)
+    best.offer(agent, 10, 1.0)
+    snapshot = [p.clone() for p in best.agent.policy.parameters()]
+    with torch.no_grad():
+        next(agent.policy.parameters()).add_(1.0)
+    best.offer(agent, 15, 1.0)  # a tie keeps the earlier checkpoint
+    best.offer(agent, 20, 0.2)
+    out = best.result(agent)
+    assert out["best_epoch"] == 10
+    for a, b in zip(out["best_agent"].policy.parameters(), snapshot, strict=True):
+        assert torch.equal(a, b)
+
+
+def test_distance_greedy_planner_reaches_project_3_and_not_the_unreachable() -> None:
+    from whsim.experiments.arm_kuka import oracle_steps
+
+    env = ArmEnv(project=3)
+    steps = oracle_steps(env)
+    assert steps is not None and 10 <= steps <= 70
+    # 1 deg per action moves the effector at most ~3 cm: a goal 2.5 m away is out of T.
+    assert oracle_steps(env, {"goal": (1.088, 0.0, 3.8)}) is None
+
+
+def test_sampler_draws_from_its_own_generator() -> None:
+    from policies.learning.reinforce import ReinforceAgent, ReinforceConfig
+    from whsim.experiments.arm_kuka import sampler
+
+    agent = ReinforceAgent(11, 243, ReinforceConfig(hidden_sizes=(8,), seed=1))
+    obs = ArmEnv(project=3).reset(seed=0)[0]
+    a = [sampler(agent, np.random.default_rng(3))(obs) for _ in range(2)]
+    pol = sampler(agent, np.random.default_rng(3))
+    b = [pol(obs) for _ in range(30)]
+    assert a[0] == a[1] == b[0]
+    assert len(set(b)) > 5  # a near-uniform policy: many different actions
+
+
+def test_dqn_learns_project_3_in_a_ci_budget() -> None:
+    """Measured (seed 0, defaults, 40 epochs, ~8 s): greedy success 0 at epoch 5, the goal
+    reached greedily from epoch 20; the best checkpoint keeps that policy."""
+    from whsim.experiments.arm_kuka import ArmKukaConfig, greedy_rollout, train_dqn
+
+    res = train_dqn(ArmKukaConfig(algo="dqn", dqn_epochs=40, eval_every=5))
+    evals = res["evals"]
+    assert evals["policy_success"].iloc[0] == 0.0
+    assert evals["policy_success"].max() == 1.0
+    assert res["best_epoch"] <= 40
+    ok, steps, _, info = greedy_rollout(ArmEnv(project=3), res["best_policy"])
+    assert ok and steps <= 70 and info["collision"] is None
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"reinforce_eval": "mode"}, "reinforce_eval must be sampled or greedy"),
+        ({"dqn_loss": "l1"}, "dqn_loss must be mse or huber"),
+        ({"dqn_reward_scale": 0.0}, "dqn_reward_scale must be > 0"),
+        ({"dqn_keep_epochs": 0}, "dqn_keep_epochs must be > 0"),
+        ({"dqn_max_grad_norm": -1.0}, "dqn_max_grad_norm must be >= 0"),
+    ],
+)
+def test_bad_arm_kuka_options_are_named(overrides: dict, message: str) -> None:
+    from whsim.experiments.arm_kuka import ArmKukaConfig, train_dqn
+
+    with pytest.raises(ValueError, match=message):
+        train_dqn(ArmKukaConfig(**overrides))

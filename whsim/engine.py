@@ -22,7 +22,10 @@ Randomness: ``SeedSequence(scenario.seed, spawn_key=(k,))`` is day k's seed
 (k = 1..N), i.e. the k-th child of the scenario seed; its children are the
 streams for arrivals, class assignment, humans, the dispatcher and the
 navigator, in that order. Arrivals are drawn before the day starts, from
-their own stream, so every policy sees the same orders on day k.
+their own stream, so every policy sees the same orders on day k. With a
+``pick_station``, each order's handling time is drawn before the day too, from
+child 5 of the day's seed (:func:`pick_station_stream`), so every policy sees
+the same handling times as well.
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ __all__ = [
     "day_demand",
     "day_streams",
     "default_start_cells",
+    "pick_station_stream",
     "policy_label",
     "resolve_policies",
     "simulate",
@@ -92,6 +96,14 @@ def day_streams(seed: int, day: int) -> DayStreams:
     ss = np.random.SeedSequence(seed, spawn_key=(day,))
     gens = [np.random.default_rng(child) for child in ss.spawn(len(STREAMS))]
     return DayStreams(*gens, seed_sequence=ss)
+
+
+def pick_station_stream(seed: int, day: int) -> np.random.Generator:
+    """Day ``day``'s pick-station stream: child ``len(STREAMS)`` of the day's seed.
+
+    Separate from :func:`day_streams` so the other streams stay as they were.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(day, len(STREAMS))))
 
 
 def default_start_cells(layout: Layout, robots: int, entrance_capacity: int | None) -> np.ndarray:
@@ -197,6 +209,16 @@ class DayEngine:
         if arrivals is not None:
             self.arrivals = arrivals  # a hand-made stream (tests, replays)
 
+        # Pick station: one handling time per arrival, drawn before the day (CRN).
+        self.station_cells: np.ndarray | None = None
+        self.handling: np.ndarray | None = None
+        if scenario.pick_station is not None:
+            from whsim.pickstation import day_handling
+
+            self.station_cells, self.handling = day_handling(
+                scenario, layout, len(self.arrivals), pick_station_stream(scenario.seed, day)
+            )
+
         self.start = start = start_cells(scenario)
         humans = scenario.humans
         if humans.count and humans.start is not None:
@@ -215,6 +237,7 @@ class DayEngine:
             patience=fleet.patience,
             human_cells=human_cells,
             expected_orders=len(self.arrivals) + 16,
+            station_cells=self.station_cells,
         )
         context = PolicyContext(
             idle_return=self.idle_return,
@@ -248,11 +271,12 @@ class DayEngine:
     def _arrivals(self):
         env, world = self.env, self.world
         arr = self.arrivals
-        for t, cell, cls in zip(
-            arr.times.tolist(), arr.cells.tolist(), arr.classes.tolist(), strict=True
+        handling = self.handling.tolist() if self.handling is not None else [0] * len(arr)
+        for t, cell, cls, h in zip(
+            arr.times.tolist(), arr.cells.tolist(), arr.classes.tolist(), handling, strict=True
         ):
             yield env.timeout(t - env.now)
-            world.add_order(cell, cls, t)
+            world.add_order(cell, cls, t, handling=h)
             if self._wake is not None and not self._wake.triggered:
                 self._wake.succeed()
 
@@ -318,6 +342,11 @@ class DayEngine:
                 self.layout, self.arrivals, len(self.start), self.horizon, self.start
             )
         }
+        if self.handling is not None:
+            extra["pick_station_dwell_steps"] = int(world.dwell_steps.sum())
+            extra["pick_station_mean_handling_steps"] = (
+                float(self.handling.mean()) if len(self.handling) else 0.0
+            )
         timing_extra: dict = {}
         traces: dict = {}
         # A dispatcher may report figures of its own (see policies.base.Dispatcher).

@@ -387,6 +387,25 @@ class PolicySpec(_Spec):
         return self.policy.split(":", 1)[0]
 
 
+class PickStationSpec(_Spec):
+    """A robot-arm pick station at entrances (seed 002's KUKA, see :mod:`whsim.pickstation`).
+
+    A loaded robot reaching one of these entrances dwells there for its order's
+    handling time (the learned arm policy's actions to the item times
+    ``seconds_per_action``) before the order counts as fulfilled. Needs torch
+    (``pip install whsim[learn]``).
+    """
+
+    entrances: Literal["all"] | list[Coord] = "all"
+    """The entrances with a station: all, or a [[row, col], ...] list of entrances."""
+    seconds_per_action: float = Field(default=0.5, gt=0)
+    """Simulated seconds per arm action (one 1-degree step of A1-A5)."""
+    model: str = "default"
+    """The arm policy file (REINFORCE or DQN .pt); default: the shipped project-4 model."""
+    samples: int = Field(default=200, ge=1, le=100_000)
+    """Goal draws the policy is rolled out on to build the handling-time table."""
+
+
 class Scenario(_Spec):
     """A complete, validated scenario.
 
@@ -426,6 +445,8 @@ class Scenario(_Spec):
     """Who serves which order."""
     navigation: PolicySpec = PolicySpec(policy="shortest-path")
     """Which move each robot makes."""
+    pick_station: PickStationSpec | None = None
+    """Optional arm pick station at entrances (handling time per order); null: none."""
 
     _source: str = PrivateAttr(default="<scenario>")
     _base_dir: Path | None = PrivateAttr(default=None)
@@ -515,8 +536,14 @@ class Scenario(_Spec):
 
     # ------------------------------------------------------------- output
     def to_yaml_dict(self) -> dict[str, Any]:
-        """Plain data (lists, not tuples) that parses back to an equal scenario."""
-        return self.model_dump(mode="json")
+        """Plain data (lists, not tuples) that parses back to an equal scenario.
+
+        An unset optional ``pick_station`` is left out (files without one stay unchanged).
+        """
+        data = self.model_dump(mode="json")
+        if data.get("pick_station") is None:
+            data.pop("pick_station", None)
+        return data
 
     def to_yaml(self) -> str:
         """The scenario as YAML text, the grid as a literal block."""
@@ -612,7 +639,25 @@ def _build_and_check(sc: Scenario) -> tuple[Layout | None, list[Problem]]:
         if problems:
             return None, problems
         layout = Layout(free, entrances, name=sc.name)
-    return layout, _crowd_problems(sc, layout) + _demand_problems(sc, layout)
+    return layout, (
+        _crowd_problems(sc, layout) + _demand_problems(sc, layout) + _station_problems(sc, layout)
+    )
+
+
+def _station_problems(sc: Scenario, layout: Layout) -> list[Problem]:
+    """``pick_station.entrances`` that are not entrances of the layout."""
+    station = sc.pick_station
+    if station is None or station.entrances == "all":
+        return []
+    entrances = {tuple(int(v) for v in layout.coords[e]) for e in layout.entrances}
+    problems = []
+    for i, cell in enumerate(station.entrances):
+        if (int(cell[0]), int(cell[1])) not in entrances:
+            message = (
+                f"is not an entrance; the entrances are {[list(e) for e in sorted(entrances)]}"
+            )
+            problems.append(_at(("pick_station", "entrances", i), message, list(cell)))
+    return problems
 
 
 def _cell_problems(

@@ -92,6 +92,9 @@ class World:
             side-step from then on).
         human_cells: Cell of each human at the start (none by default).
         expected_orders: Initial size of the order arrays (they grow as needed).
+        station_cells: Entrances with a pick station (:mod:`whsim.pickstation`): a
+            loaded robot reaching one dwells there for its order's handling ticks
+            (``add_order(..., handling=)``) before the order is fulfilled. None: none.
 
     The world does not keep time; the driver passes the time stamp of each
     event (``add_order(..., time)``, ``step(..., time)``).
@@ -106,6 +109,7 @@ class World:
         patience: int = 10,
         human_cells: np.ndarray | list[int] | None = None,
         expected_orders: int = 1024,
+        station_cells: np.ndarray | list[int] | None = None,
     ) -> None:
         self.layout = layout
         n = layout.n_cells
@@ -159,6 +163,16 @@ class World:
         self._order_dropoff = np.full(m, np.nan)
         self._order_robot = np.full(m, -1, dtype=np.int64)  # robot that picked it up
         self._order_status = np.zeros(m, dtype=np.int8)
+        self._order_handling = np.zeros(m, dtype=np.int64)  # pick-station dwell ticks
+
+        self._is_station = np.zeros(n, dtype=bool)
+        if station_cells is not None:
+            st = np.asarray(station_cells, dtype=np.int64)
+            if len(st) and not np.all(layout.is_entrance[st]):
+                raise ValueError("pick-station cells must be entrances")
+            self._is_station[st] = True
+        self._has_station = bool(self._is_station.any())
+        self._dwell_left = np.zeros(len(start), dtype=np.int64)
 
         # Per-robot counters for the day.
         self.distance = np.zeros(r, dtype=np.int64)
@@ -167,6 +181,7 @@ class World:
         self.idle_steps = np.zeros(r, dtype=np.int64)
         self.blocked_steps = np.zeros(r, dtype=np.int64)
         self.stalls = np.zeros(r, dtype=np.int64)
+        self.dwell_steps = np.zeros(r, dtype=np.int64)
         self.visits = np.zeros((r, n), dtype=np.int64)
         self._visits_flat = self.visits.reshape(-1)  # a view: robot i's row starts at i * n
         self._visit_base = np.arange(r, dtype=np.int64) * n
@@ -198,8 +213,13 @@ class World:
         return self._n_waiting
 
     # --------------------------------------------------------------- orders
-    def add_order(self, cell: Cell, order_class: int, time: float) -> tuple[int, bool]:
+    def add_order(
+        self, cell: Cell, order_class: int, time: float, *, handling: int = 0
+    ) -> tuple[int, bool]:
         """An order arrives at ``cell``.
+
+        ``handling``: ticks a robot dwells at a pick-station entrance before this
+        order is fulfilled (0: fulfilled on arrival there, as at any entrance).
 
         Returns:
             ``(order_id, lost)``. An order arriving on a cell that already
@@ -212,6 +232,7 @@ class World:
         self._order_cell[oid] = cell
         self._order_class[oid] = order_class
         self._order_arrival[oid] = time
+        self._order_handling[oid] = handling
         self.arrivals_by_cell[cell] += 1
         if self._cell_order[cell] != NO_ORDER:
             self._order_status[oid] = OrderStatus.LOST
@@ -232,6 +253,7 @@ class World:
             ("_order_dropoff", np.nan),
             ("_order_robot", -1),
             ("_order_status", 0),
+            ("_order_handling", 0),
         ):
             old = getattr(self, name)
             new = np.full(2 * m, fill, dtype=old.dtype)
@@ -362,6 +384,11 @@ class World:
             time: Time stamp of the end of the tick (pickup / drop-off time).
         """
         moves = np.asarray(moves, dtype=np.int64)
+        if self._has_station:
+            dwelling = self._dwell_left > 0
+            if np.count_nonzero(dwelling):
+                moves = np.where(dwelling, _STAY, moves)  # the arm is handling its order
+                self.dwell_steps += dwelling
         cur = self._robot_cell
         asked = moves != _STAY
         final = self._resolve(cur, self.layout.neighbors[cur, moves])
@@ -391,8 +418,16 @@ class World:
             streak[:] = 0
             stalled = self._no_robot
 
-        # Drop-offs: a loaded robot on any entrance fulfils its order.
+        # Drop-offs: a loaded robot on any entrance fulfils its order; at a pick
+        # station only after dwelling its order's handling ticks there.
         dropped = loaded & self.layout.is_entrance[cur]
+        if self._has_station and np.count_nonzero(dropped):
+            left = self._dwell_left
+            left[dwelling] -= 1
+            new = dropped & ~dwelling & self._is_station[cur]
+            if np.count_nonzero(new):
+                left[new] = self._order_handling[load[new]]
+            dropped &= left == 0
         if np.count_nonzero(dropped):
             oids = load[dropped]
             self._order_status[oids] = OrderStatus.FULFILLED

@@ -111,9 +111,12 @@ DEFAULT_MAX_DECLINE_AGE = 0.0
 
 Chosen on validation days 501-505 (never the reported test days 1-10): the
 mean paired gain over asnas-swap was +43.4 orders a day on ``seed-replica`` at
-0, -11.8 at 5, -27.2 at 20 and -449 (a collapsed day) unbounded; on
-``seed-replica-congested`` +73.0 at 0, +18.0 at 5 and -3.2 at 20. At 0 a free
-robot parks only when it is spare: more free robots than waiting orders.
+0, -11.8 at 5 and -27.2 at 20; on ``seed-replica-congested`` +73.0 at 0, +18.0
+at 5 and -3.2 at 20. Unbounded (``inf``, the dispatcher before this rule),
+test day 2 of ``seed-replica`` collapsed to 1,483 orders (asnas-swap 2,930):
+the robots kept parking while a backlog they had never seen in training grew.
+At 0 a free robot parks only when it is spare: more free robots than waiting
+orders.
 """
 
 

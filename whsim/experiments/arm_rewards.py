@@ -5,6 +5,10 @@ reward per epoch of a Q-Learning (Q-table) agent on the 1-DOF robot (r1 vs r2,
 Fig. 3b) and the 2-DOF robot (r2 vs r3, Fig. 5b); the seed finds r2 better
 than r1 and r3 better than r2, and trains them in 6.9 and 7.4 min (Table 4).
 
+Table 4 also gives REINFORCE times for these projects (6.8 and 11.7 min):
+:func:`train_reinforce_planar` runs Algorithm 1 with Table 2's settings and
+r3 once per project for that column.
+
 Here every reward runs on both projects with tabular Q-learning
 (:class:`~policies.learning.tabular.QLearner` on a dense table over the
 discretised joint angles, ``ArmEnv.state_index``); goal and obstacle are fixed,
@@ -26,10 +30,12 @@ import pandas as pd
 from whsim.experiments.base import Experiment, ExperimentReport, Progress, Section
 from whsim.experiments.navlab import option, rolling
 
-__all__ = ["EXPERIMENT", "ArmRewardsConfig", "run"]
+__all__ = ["EXPERIMENT", "ArmRewardsConfig", "run", "train_reinforce_planar", "train_tabular"]
 
 SEED_TIMES_MIN = {1: 6.9, 2: 7.4}
 """Seed 002 Table 4, Q-Learning column, minutes."""
+SEED_REINFORCE_MIN = {1: 6.8, 2: 11.7}
+"""Seed 002 Table 4, REINFORCE column, minutes."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +52,11 @@ class ArmRewardsConfig:
     max_steps: int = option(70, "T, actions per episode (seed 002 Table 2).")
     window: int = option(10, "Rolling window of the plotted curves (episodes).")
     seed: int = option(0, "Root seed; run k of a cell uses SeedSequence(seed) child k.")
+    reinforce_epochs: int = option(
+        50, "REINFORCE (Table 2) epochs per project with r3 for Table 4's column; 0: skip."
+    )
+    reinforce_trajectories: int = option(30, "REINFORCE trajectories per epoch (Table 2: 30).")
+    reinforce_lr: float = option(0.0005, "REINFORCE learning rate (Table 2).")
 
 
 def train_tabular(
@@ -112,6 +123,49 @@ def train_tabular(
         "greedy_success": ok,
         "greedy_steps": steps,
         "seconds": seconds,
+    }
+
+
+def train_reinforce_planar(
+    project: int, epochs: int, trajectories: int, lr: float, max_steps: int, seed: int
+) -> dict[str, object]:
+    """Seed 002 Algorithm 1 with Table 2's settings (gamma 0.3, network (100, 300)), r3.
+
+    Returns:
+        ``seconds``, ``success`` (per-epoch training success rate), ``first_90``
+        (first epoch whose trajectories succeed >= 90%, or None).
+    """
+    import torch
+
+    from policies.learning.reinforce import ReinforceAgent, ReinforceConfig
+    from whsim.envs.arm import ArmEnv
+
+    torch.set_num_threads(1)
+    env = ArmEnv(project=project, reward="r3", max_steps=max_steps)
+    agent = ReinforceAgent(
+        int(env.observation_space.shape[0]),
+        int(env.action_space.n),
+        ReinforceConfig(
+            hidden_sizes=(100, 300),
+            lr=lr,
+            gamma=0.3,
+            trajectories_per_epoch=trajectories,
+            epochs=epochs,
+            baseline=None,
+            normalize_returns=True,
+            max_steps=max_steps,
+            seed=seed,
+        ),
+    )
+    t0 = time.perf_counter()
+    history = agent.train(env)
+    seconds = time.perf_counter() - t0
+    success = np.array([h["success_rate"] for h in history], dtype=float)
+    hits = np.flatnonzero(success >= 0.9)
+    return {
+        "seconds": seconds,
+        "success": success,
+        "first_90": int(hits[0]) + 1 if hits.size else None,
     }
 
 
@@ -252,6 +306,39 @@ def run(config: ArmRewardsConfig, progress: Progress) -> ExperimentReport:
                 f"{cfg.episodes} episodes",
             }
         )
+    for row in time_rows:
+        row["seed_reinforce_min"] = None
+        row["measured_reinforce_s"] = None
+        row["reinforce_first_epoch_90pct"] = None
+        row["reinforce_last_epoch_success"] = None
+    if cfg.reinforce_epochs > 0:
+        for row, project in zip(time_rows, cfg.projects, strict=True):
+            out = train_reinforce_planar(
+                project,
+                cfg.reinforce_epochs,
+                cfg.reinforce_trajectories,
+                cfg.reinforce_lr,
+                cfg.max_steps,
+                cfg.seed,
+            )
+            row["seed_reinforce_min"] = SEED_REINFORCE_MIN.get(project)
+            row["measured_reinforce_s"] = float(out["seconds"])
+            row["reinforce_first_epoch_90pct"] = out["first_90"]
+            row["reinforce_last_epoch_success"] = float(out["success"][-1])
+            seed_rows.append(
+                {
+                    "item": f"Table 4, project {project}, REINFORCE",
+                    "seed 002": f"{SEED_REINFORCE_MIN.get(project)} min",
+                    "measured": f"{out['seconds']:.1f} s for {cfg.reinforce_epochs} x "
+                    f"{cfg.reinforce_trajectories} trajectories (r3); "
+                    + (
+                        f"90% of an epoch's trajectories succeed first at epoch {out['first_90']}"
+                        if out["first_90"] is not None
+                        else "no epoch reaches 90% success"
+                    )
+                    + f", last epoch {out['success'][-1]:.2f}",
+                }
+            )
     times = pd.DataFrame(time_rows)
     seed_vs = pd.DataFrame(seed_rows)
 
@@ -273,7 +360,7 @@ def run(config: ArmRewardsConfig, progress: Progress) -> ExperimentReport:
     )
     geometry = "; ".join(
         f"project {p}: links {PLANAR[p]['links']} m, limits {PLANAR[p]['limits_deg']} deg, "
-        f"goal pose {PLANAR[p]['goal_deg']} deg, obstacle {tuple(round(v, 3) for v in PLANAR[p]['obstacle'])}, "  # noqa: E501
+        f"goal pose {PLANAR[p]['goal_deg']} deg, obstacle {tuple(round(float(v), 3) for v in PLANAR[p]['obstacle'])}, "  # noqa: E501
         f"step {PLANAR[p]['step_deg']} deg"
         for p in cfg.projects
     )
@@ -285,7 +372,10 @@ def run(config: ArmRewardsConfig, progress: Progress) -> ExperimentReport:
             "Rewards: r1 k=10, k1=1, k2=0.5, c=0 (chosen); r2/r3 k_s=100, k_o=70, r_infl=0.5 m; "
             "B_goal 400, P_collision -400, P_joint -400 (seed 002 Table 2). Q-learning "
             f"alpha {cfg.alpha}, gamma {cfg.gamma}, epsilon {cfg.epsilon} (chosen), "
-            "table initialised to 0, state = joint grid index.",
+            "table initialised to 0, state = joint grid index. Table 4's REINFORCE column: "
+            f"Algorithm 1 with Table 2's settings ({cfg.reinforce_epochs} x "
+            f"{cfg.reinforce_trajectories}, alpha {cfg.reinforce_lr}, gamma 0.3, network "
+            "(100, 300)) with r3, one run per project (0 epochs: skipped).",
         ),
         Section(
             "Seed 002 against this run",
@@ -326,5 +416,5 @@ EXPERIMENT = Experiment(
     summary="Rewards r1/r2/r3 with Q-tables on 1- and 2-DOF arms (seed 002 Figs. 3, 5)",
     config_cls=ArmRewardsConfig,
     run=run,
-    quick={"runs": 2, "episodes": 40},
+    quick={"runs": 2, "episodes": 40, "reinforce_epochs": 2, "reinforce_trajectories": 3},
 )
