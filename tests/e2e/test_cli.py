@@ -200,6 +200,9 @@ def test_ctrl_c_keeps_finished_days(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        # A test runner started in the background of a non-interactive shell
+        # ignores SIGINT, and a child inherits that: give the child the default.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     meta = tmp_path / "r" / "run.json"
     deadline = time.monotonic() + 120
