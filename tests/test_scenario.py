@@ -20,7 +20,14 @@ from whsim.scenario import (
     shipped_scenarios,
 )
 
-SHIPPED = ["aisles", "default", "seed-replica", "seed-replica-congested", "warehouse-10-20"]
+SHIPPED = [
+    "aisles",
+    "default",
+    "pick-station",
+    "seed-replica",
+    "seed-replica-congested",
+    "warehouse-10-20",
+]
 
 # Line numbers below refer to this text (line 1 is `name: tiny`).
 TINY = """\
@@ -448,8 +455,8 @@ def test_policy_names_unchecked_without_registry(monkeypatch: pytest.MonkeyPatch
 def test_unknown_scenario_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     listing = (
-        "Shipped scenarios: aisles, default, seed-replica, seed-replica-congested, "
-        "warehouse-10-20; or give the path of a YAML file."
+        "Shipped scenarios: aisles, default, pick-station, seed-replica, "
+        "seed-replica-congested, warehouse-10-20; or give the path of a YAML file."
     )
     with pytest.raises(ScenarioError) as info:
         load_scenario("seed-replika")
