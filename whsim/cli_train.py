@@ -464,6 +464,25 @@ def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) ->
 
 
 # ---------------------------------------------------------------------- CLI
+def _training_bar(recent: str) -> Any:
+    """The training progress bar: steps, steps per second, a recent figure, time."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from whsim.cli import OPTS, err
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[sps]:,.0f} steps/s"),
+        TextColumn(f"{recent} {{task.fields[ret]}}"),
+        TimeElapsedColumn(),
+        console=err,
+        disable=OPTS.quiet or OPTS.json,
+        transient=True,
+    )
+
+
 def train(
     scenario: Annotated[str, typer.Argument(help="A scenario YAML path or a shipped name.")],
     method: Annotated[
@@ -493,9 +512,8 @@ def train(
 ) -> None:
     """Train seed 000's Double-DQN super-agent (ddqn-m1 ... ddqn-m5)."""
     import torch
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from whsim.cli import EXIT_INTERRUPTED, OPTS, err, out
+    from whsim.cli import EXIT_INTERRUPTED, OPTS, out
 
     torch.set_num_threads(1)
     name = "ddqn" if method == "assign" else f"ddqn-{method}"
@@ -521,17 +539,7 @@ def train(
         eval_horizon=eval_horizon,
         checkpoint_every=checkpoint_every,
     )
-    bar = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[sps]:,.0f} steps/s"),
-        TextColumn("return {task.fields[ret]}"),
-        TimeElapsedColumn(),
-        console=err,
-        disable=OPTS.quiet or OPTS.json,
-        transient=True,
-    )
+    bar = _training_bar("return")
     try:
         with bar:
             task = bar.add_task(f"train ddqn-{method}", total=steps, sps=0.0, ret="-")
@@ -588,28 +596,17 @@ def _train_assign_cli(
     validation days (501, 502, 503) and keeps the best as ``DIR/best.pt``;
     ``--eval-days N`` scores the final model on test days 1..N at the end.
     """
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from policies.learning.assign import train_assign
     from policies.learning.logger import TrainLogger
-    from whsim.cli import EXIT_INTERRUPTED, OPTS, err, out
+    from whsim.cli import EXIT_INTERRUPTED, OPTS, out
     from whsim.scenario import load_scenario
 
     scn = load_scenario(scenario)
     fields = ("day", "step", "orders", "lost", "epsilon", "td_loss", "steps_per_sec")
     target.mkdir(parents=True, exist_ok=True)
     logger = TrainLogger(target / "log.csv", target / "tb", fields=fields)
-    bar = Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[sps]:,.0f} steps/s"),
-        TextColumn("lost {task.fields[ret]}"),
-        TimeElapsedColumn(),
-        console=err,
-        disable=OPTS.quiet or OPTS.json,
-        transient=True,
-    )
+    bar = _training_bar("lost")
     try:
         with bar:
             task = bar.add_task("train ddqn (assign)", total=steps, sps=0.0, ret="-")
