@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from whsim.errors import PolicyNotFound, PolicyParamError, did_you_mean
+from whsim.errors import MissingExtraError, PolicyNotFound, PolicyParamError, did_you_mean
 
 if TYPE_CHECKING:
     from whsim.world import WorldView
@@ -185,7 +185,38 @@ def _load(kind: str, name: str) -> type:
             f"Known {kind}s: {', '.join(sorted(table))} (see `whsim policies`)"
         )
     module, _, attr = table[name].partition(":")
-    return getattr(importlib.import_module(module), attr)
+    with _extras_needed(kind, name):
+        return getattr(importlib.import_module(module), attr)
+
+
+_EXTRAS = {"torch": "learn", "gymnasium": "learn"}
+"""Optional top-level modules -> the extra that installs them."""
+
+
+class _extras_needed:
+    """Turn a missing optional module (torch, gymnasium) into a clear :class:`MissingExtraError`."""
+
+    def __init__(self, kind: str, name: str) -> None:
+        self.what = f"{kind} {name!r}"
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> bool:
+        if exc_type is None or not issubclass(exc_type, ImportError):
+            return False
+        # The missing module, possibly behind a module's own ImportError message.
+        cause = exc
+        while cause is not None and not isinstance(cause, ModuleNotFoundError):
+            cause = cause.__cause__
+        if cause is not None:
+            top = (cause.name or "").partition(".")[0]
+            if top in _EXTRAS:
+                raise MissingExtraError(
+                    f"{self.what} needs {top}, which is not installed; install it with "
+                    f"`pip install whsim[{_EXTRAS[top]}]`"
+                ) from exc
+        return False
 
 
 def _doc_line(target: str) -> str:
@@ -252,7 +283,8 @@ def _build(kind: str, spec: str | PolicySpec) -> Any:
             )
         default = accepted[key]
         kwargs[key] = _coerce(spec.name, key, value, None if default is inspect._empty else default)
-    return cls(**kwargs)
+    with _extras_needed(kind, spec.name):
+        return cls(**kwargs)
 
 
 def policy_params(kind: str, name: str) -> dict[str, Any]:

@@ -95,3 +95,31 @@ def test_scenario_params_follow_a_dispatcher_that_accepts_them():
     assert policy_label(d, n, scenario_navigator(scn)) == (
         "asnas-swap:chaining=true+shortest-path:give_way=true"
     )
+
+
+@pytest.mark.parametrize(
+    ("kind", "spec"),
+    [("dispatcher", "ddqn"), ("dispatcher", "ddqn-m1:model=MODEL"), ("navigator", "dqn")],
+)
+def test_learned_policy_without_torch_is_a_clear_error(tmp_path, kind, spec) -> None:
+    """On the core install (no torch), a learned policy names the extra to install.
+
+    A fresh interpreter in which ``import torch`` fails stands in for the core install.
+    """
+    import subprocess
+    import sys
+
+    model = tmp_path / "model.pt"
+    model.write_bytes(b"a model file")
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "from policies.base import make_dispatcher, make_navigator\n"
+        "from whsim.errors import MissingExtraError\n"
+        "try:\n"
+        f"    make_{kind}({spec.replace('MODEL', str(model))!r})\n"
+        "except MissingExtraError as exc:\n"
+        "    print(exc)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "needs torch" in done.stdout and "pip install whsim[learn]" in done.stdout

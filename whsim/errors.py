@@ -46,6 +46,10 @@ class PolicyParamError(WhsimError, ValueError):
     """A policy parameter that the policy does not accept."""
 
 
+class MissingExtraError(WhsimError):
+    """A feature that needs an optional dependency (an extra) that is not installed."""
+
+
 class ModelFileError(WhsimError):
     """A missing, corrupt or incompatible model or table file."""
 
