@@ -44,6 +44,7 @@ NO_ORDER = -1
 """Marker for "no order" in robot and cell arrays."""
 
 _STAY = int(Action.STAY)
+_SWAP_MATRIX_MAX = 64  # fleets up to this size test head-on swaps with an r x r matrix
 
 
 class OrderStatus(enum.IntEnum):
@@ -182,6 +183,10 @@ class World:
         self.blocked_steps = np.zeros(r, dtype=np.int64)
         self.stalls = np.zeros(r, dtype=np.int64)
         self.dwell_steps = np.zeros(r, dtype=np.int64)
+        # Time stamp of each robot's last move (0: not moved yet): gridlock
+        # detection reads which working robots stood still at the end of the day.
+        self.last_moved = np.zeros(r, dtype=np.int64)
+        self.blocked_by_cell = np.zeros(n, dtype=np.int64)  # congestion heatmap
         self.visits = np.zeros((r, n), dtype=np.int64)
         self._visits_flat = self.visits.reshape(-1)  # a view: robot i's row starts at i * n
         self._visit_base = np.arange(r, dtype=np.int64) * n
@@ -395,11 +400,15 @@ class World:
         moved = final != cur
         blocked = asked & ~moved
 
+        if np.count_nonzero(blocked):
+            # Counted where the robot stood: the cell it could not leave.
+            self.blocked_by_cell += np.bincount(cur[blocked], minlength=self.layout.n_cells)
         if np.count_nonzero(moved):
             self._occupancy[:] = np.bincount(final, minlength=self.layout.n_cells)
             self._visits_flat[self._visit_base + final] += moved
             cur[:] = final
             self.distance += moved
+            self.last_moved[moved] = int(time)
 
         load, order = self._robot_load, self._robot_order
         loaded = load != NO_ORDER
@@ -473,10 +482,7 @@ class World:
                 return tgt
         else:
             # Head-on: i goes to j's cell while j goes to i's. Neither moves.
-            swap = (tgt[:, None] == cur[None, :]) & (cur[:, None] == tgt[None, :])
-            swap &= moving[:, None] & moving[None, :]
-            if np.count_nonzero(swap):
-                moving &= ~swap.any(axis=1)
+            moving &= ~self._head_on(cur, tgt, moving)
         ids = self._robot_ids
         r = self.n_robots
         pos = np.arange(r)
@@ -494,6 +500,23 @@ class World:
             if len(over) == 0:
                 return final
             moving[over] = False
+
+    def _head_on(self, cur: np.ndarray, tgt: np.ndarray, moving: np.ndarray) -> np.ndarray:
+        """Per robot: it moves and some other mover goes the opposite way between the same cells."""
+        if self.n_robots <= _SWAP_MATRIX_MAX:
+            swap = (tgt[:, None] == cur[None, :]) & (cur[:, None] == tgt[None, :])
+            swap &= moving[:, None] & moving[None, :]
+            return swap.any(axis=1)
+        # Large fleets: the same test in O(r log r) on (from, to) edge keys,
+        # instead of an r x r matrix (1M entries at 1,000 robots).
+        n = self.layout.n_cells
+        idx = np.flatnonzero(moving)
+        edges = np.sort(cur[idx] * n + tgt[idx])
+        back = tgt[idx] * n + cur[idx]
+        pos = np.minimum(np.searchsorted(edges, back), len(edges) - 1)
+        out = np.zeros(self.n_robots, dtype=bool)
+        out[idx] = edges[pos] == back
+        return out
 
     # ---------------------------------------------------------------- humans
     def move_humans(self, directions: np.ndarray) -> None:
@@ -571,6 +594,8 @@ class WorldView:
         occupancy: Per cell: robots standing there.
         cell_capacity: Per cell: robots it holds (1, or the entrance capacity).
         cell_order: Per cell: the waiting order there, or ``NO_ORDER``.
+        dwell_left: Per robot: ticks it still dwells at a pick station (it
+            cannot move while this is > 0).
         order_cell: Per order id: its cell.
         order_class: Per order id: its demand class index.
         order_arrival: Per order id: its arrival time in steps.
@@ -591,6 +616,7 @@ class WorldView:
         self.occupancy = _readonly(w._occupancy)
         self.cell_capacity = _readonly(w._cell_capacity)
         self.cell_order = _readonly(w._cell_order)
+        self.dwell_left = _readonly(w._dwell_left)
         self._bind_orders()
 
     def _bind_orders(self) -> None:
