@@ -62,6 +62,7 @@ _BUILTIN: dict[str, dict[str, str]] = {
     "navigator": {
         "dqn": "policies.navigation.dqn:DQNNavigator",
         "park": "policies.navigation.park:ParkNavigator",
+        "pibt": "policies.navigation.pibt:PIBT",
         "sensor-q": "policies.navigation.sensor_q:SensorQ",
         "shortest-path": "policies.navigation.shortest_path:ShortestPath",
         "superagent": "policies.dispatch.superagent:SuperAgentNavigator",

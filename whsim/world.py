@@ -381,12 +381,18 @@ class World:
         return False
 
     # ------------------------------------------------------------------ tick
-    def step(self, moves: np.ndarray, time: float) -> StepOutcome:
+    def step(
+        self, moves: np.ndarray, time: float, *, waiting: np.ndarray | None = None
+    ) -> StepOutcome:
         """One fleet tick: resolve and apply moves, then drop-offs and pickups.
 
         Args:
             moves: One :class:`~whsim.layout.Action` per robot.
             time: Time stamp of the end of the tick (pickup / drop-off time).
+            waiting: Per robot, from a navigator that plans around the rules
+                (``pibt``): it wanted to move but its plan keeps it in place.
+                Counted as blocked, like a refused move, so blocked steps,
+                stalls and the congestion map mean the same for every navigator.
         """
         moves = np.asarray(moves, dtype=np.int64)
         if self._has_station:
@@ -399,6 +405,8 @@ class World:
         final = self._resolve(cur, self.layout.neighbors[cur, moves])
         moved = final != cur
         blocked = asked & ~moved
+        if waiting is not None:
+            blocked |= waiting & ~moved
 
         if np.count_nonzero(blocked):
             # Counted where the robot stood: the cell it could not leave.
