@@ -96,6 +96,8 @@ def _seeds(scenario) -> dict[str, Any]:
 
 
 def _run_json(run, out_dir: Path) -> dict[str, Any]:
+    from whsim.report.render import gridlock_warnings
+
     summary = run.summary()
     return {
         "scenario": run.scenario.name,
@@ -106,7 +108,23 @@ def _run_json(run, out_dir: Path) -> dict[str, Any]:
         "complete": run.complete,
         "days": json.loads(summary.to_json(orient="records")),
         "mean": json.loads(summary.drop(columns=["day"]).mean(numeric_only=True).to_json()),
+        "warnings": gridlock_warnings(run),
     }
+
+
+def _warn_gridlock(runs, *, labels: bool) -> None:
+    """Print each run's gridlock warnings on stderr as ``warning: ...``.
+
+    Printed with ``--quiet`` and ``--json`` too (stdout stays the JSON): a
+    day that ended in gridlock is worth a line however the results are read.
+    The run still succeeded, so the exit code stays 0.
+    """
+    from whsim.report.render import gridlock_warnings
+
+    for r in runs:
+        prefix = f"{r.label}: " if labels else ""
+        for line in gridlock_warnings(r):
+            err.print(f"warning: {prefix}{line}", markup=False, highlight=False)
 
 
 def _check_out_dir(out_dir: Path, force: bool) -> None:
@@ -194,10 +212,10 @@ def run(
         _interrupted(exc, target)
     if OPTS.json:
         out.print_json(data=_run_json(result, target))
-        return
-    if not OPTS.quiet:
-        print_run(result, out)
+    elif not OPTS.quiet:
+        print_run(result, out, warnings=False)
         out.print(f"Report: {target / 'report.md'}")
+    _warn_gridlock([result], labels=False)
 
 
 def _with_model(spec: Any, model: Path) -> Any:
@@ -276,10 +294,10 @@ def compare(
         _interrupted(exc, target)
     if OPTS.json:
         out.print_json(data={"out": str(target), "runs": [_run_json(r, target) for r in runs]})
-        return
-    if not OPTS.quiet:
-        print_compare(runs, out)
+    elif not OPTS.quiet:
+        print_compare(runs, out, warnings=False)
         out.print(f"Report: {target / 'compare.md'}")
+    _warn_gridlock(runs, labels=True)
 
 
 def _executor(executor: str | None, scheduler: str | None) -> str:

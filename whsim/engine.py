@@ -56,7 +56,14 @@ from whsim.bounds import orders_upper_bound
 from whsim.demand import Arrivals, assign_class_cells, draw_arrivals
 from whsim.errors import WhsimError
 from whsim.layout import Layout
-from whsim.metrics import ORDER_LOG_COLUMNS, DayResult, RunResult
+from whsim.metrics import (
+    ORDER_LOG_COLUMNS,
+    DayResult,
+    RunResult,
+    frozen_robots,
+    gridlock_window,
+    hourly_fulfilled,
+)
 from whsim.world import OrderStatus, World
 
 if TYPE_CHECKING:
@@ -356,6 +363,14 @@ class DayEngine:
             extra.update(report.get("summary", {}))
             timing_extra.update(report.get("timing", {}))
             traces.update(report.get("traces", {}))
+        orders = self.order_log()
+        # Gridlock: measured up to the last tick computed (the horizon once the
+        # day is over), so a result taken mid-day does not see a false freeze.
+        end = self._next_tick
+        frozen = frozen_robots(world, end, gridlock_window(self.scenario, end))
+        hourly = hourly_fulfilled(
+            orders["dropoff"].to_numpy(dtype=float), end, float(self.scenario.step_seconds)
+        )
         return DayResult(
             day=self.day,
             horizon=self.horizon,
@@ -365,7 +380,7 @@ class DayEngine:
             idle_steps=world.idle_steps.copy(),
             blocked_steps=world.blocked_steps.copy(),
             stalls=world.stalls.copy(),
-            orders=self.order_log(),
+            orders=orders,
             arrivals_by_cell=world.arrivals_by_cell.copy(),
             visits=world.visits.copy(),
             ticks=self.ticks,
@@ -374,6 +389,11 @@ class DayEngine:
             extra=extra,
             timing_extra=timing_extra,
             traces=traces,
+            blocked_by_cell=world.blocked_by_cell.copy(),
+            last_moved=world.last_moved.copy(),
+            frozen_robots=frozen + 1,
+            frozen_cells=self.layout.coords[world.view.robot_cell[frozen]].reshape(-1, 2).copy(),
+            hourly_fulfilled=hourly,
         )
 
     def order_log(self) -> pd.DataFrame:

@@ -4,20 +4,39 @@
 data (numpy arrays and a pandas DataFrame), so it pickles across processes
 and feeds the report writers. :class:`RunResult` collects the days of one
 policy on one scenario.
+
+Gridlock figures (issue 12): :func:`frozen_robots` finds the robots with work
+that stood still through the last ``gridlock_window`` steps of a day, and
+:func:`hourly_fulfilled` counts the orders fulfilled in each whole hour; the
+summary row ends with :data:`GRIDLOCK_COLUMNS` built from them.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
+from whsim.world import NO_ORDER
+
 if TYPE_CHECKING:
     from whsim.scenario import Scenario
+    from whsim.world import World
 
-__all__ = ["ORDER_LOG_COLUMNS", "SUMMARY_COLUMNS", "DayResult", "RunResult"]
+__all__ = [
+    "DEFAULT_GRIDLOCK_WINDOW",
+    "GRIDLOCK_COLUMNS",
+    "ORDER_LOG_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "DayResult",
+    "RunResult",
+    "frozen_robots",
+    "gridlock_window",
+    "hourly_fulfilled",
+]
 
 SUMMARY_COLUMNS = [
     "day",
@@ -34,6 +53,19 @@ SUMMARY_COLUMNS = [
     "blocked_steps",
 ]
 """Columns of ``summary.csv``, in order. Later features add columns, never rename."""
+
+GRIDLOCK_COLUMNS = ["frozen_end", "throughput_min_hour"]
+"""The last columns of a day's summary row, after ``stalls``, ``ticks`` and ``extra``.
+
+``frozen_end``: robots frozen at the end of the day (:func:`frozen_robots`).
+``throughput_min_hour``: orders fulfilled in the day's worst whole hour
+(:func:`hourly_fulfilled`; the whole day's count when the day is shorter
+than an hour). They come after every older column so that adding them
+appended to ``summary.csv`` and left each older column where it was.
+"""
+
+DEFAULT_GRIDLOCK_WINDOW = 300
+"""Steps of the scenario field ``gridlock_window`` when a scenario does not set it."""
 
 ORDER_LOG_COLUMNS = [
     "day",
@@ -81,6 +113,16 @@ class DayResult:
             e.g. a MILP's solve latency).
         traces: Named per-event tables of the day (e.g. ``latency_trace``);
             a run folder gets one ``<name>.csv`` per name, all days stacked.
+        blocked_by_cell: Per cell: blocked steps of the robots standing there
+            (the congestion heatmap). Empty when the driver did not record it.
+        last_moved: Per robot: time stamp of its last move (``t + 1`` of the
+            tick it moved in; 0 if it never moved).
+        frozen_robots: 1-based ids (as in the tables) of the robots frozen at
+            the end of the day (:func:`frozen_robots`), ascending.
+        frozen_cells: ``(len(frozen_robots), 2)`` ``(row, col)`` where each
+            frozen robot stood at the end of the day.
+        hourly_fulfilled: Orders fulfilled in each whole hour of the day
+            (:func:`hourly_fulfilled`). Empty when the driver did not record it.
     """
 
     day: int
@@ -100,11 +142,43 @@ class DayResult:
     extra: dict[str, Any] = field(default_factory=dict)
     timing_extra: dict[str, Any] = field(default_factory=dict)
     traces: dict[str, pd.DataFrame] = field(default_factory=dict)
+    # Gridlock figures; the defaults keep hand-built results (tests, older
+    # pickles) valid: nobody frozen, hours not recorded.
+    blocked_by_cell: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    last_moved: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    frozen_robots: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    frozen_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    hourly_fulfilled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def robots(self) -> int:
         """Number of robots in the fleet."""
         return len(self.distance)
+
+    @property
+    def frozen_end(self) -> int:
+        """Robots frozen at the end of the day (the ``frozen_end`` column)."""
+        return len(self.frozen_robots)
+
+    @property
+    def throughput_min_hour(self) -> int | float:
+        """Orders fulfilled in the worst whole hour; NaN when the hours were not recorded."""
+        h = self.hourly_fulfilled
+        return int(h.min()) if len(h) else float("nan")
+
+    def throughput_collapse(self) -> tuple[int, int, int] | None:
+        """``(last, best, best_hour)`` when the last whole hour fulfilled under half the best.
+
+        ``best_hour`` is 1-based. None when the day has fewer than two whole
+        hours (a lone hour is its own best) or the last hour kept up.
+        """
+        h = self.hourly_fulfilled
+        if len(h) < 2:
+            return None
+        last, best = int(h[-1]), int(h.max())
+        if 2 * last >= best:
+            return None
+        return last, best, int(np.argmax(h)) + 1
 
     def order_counts(self) -> dict[str, int]:
         """Arrived, fulfilled, lost, waiting and carried at the end of the day.
@@ -147,6 +221,9 @@ class DayResult:
             "ticks": self.ticks,
         }
         row.update(self.extra)
+        # Last, after the extra figures: columns are only ever appended (GRIDLOCK_COLUMNS).
+        row["frozen_end"] = self.frozen_end
+        row["throughput_min_hour"] = self.throughput_min_hour
         return row
 
     def timing(self) -> dict[str, Any]:
@@ -250,3 +327,126 @@ class RunResult:
         if not self.days:
             return pd.DataFrame(columns=ORDER_LOG_COLUMNS)
         return pd.concat([d.orders for d in self.days], ignore_index=True)
+
+    def throughput_frame(self) -> pd.DataFrame:
+        """Orders fulfilled per whole hour (``throughput.csv``): ``day, hour, fulfilled``.
+
+        ``hour`` is 1-based; a day shorter than an hour has one row, the whole
+        day (see :func:`hourly_fulfilled`). Days that did not record their
+        hours have no rows.
+        """
+        rows = [
+            {"day": d.day, "hour": h + 1, "fulfilled": int(n)}
+            for d in self.days
+            for h, n in enumerate(d.hourly_fulfilled)
+        ]
+        return pd.DataFrame(rows, columns=["day", "hour", "fulfilled"])
+
+    def frozen_frame(self) -> pd.DataFrame:
+        """One row per robot frozen at the end of a day (``frozen.csv``).
+
+        Columns ``day, robot, row, col, last_moved``: the 1-based robot, the
+        cell it stood on at the end of the day, and the time stamp of its
+        last move (0: it never moved).
+        """
+        rows = []
+        for d in self.days:
+            for k, robot in enumerate(d.frozen_robots.tolist()):
+                moved = d.last_moved[robot - 1] if len(d.last_moved) >= robot else 0
+                rows.append(
+                    {
+                        "day": d.day,
+                        "robot": int(robot),
+                        "row": int(d.frozen_cells[k, 0]),
+                        "col": int(d.frozen_cells[k, 1]),
+                        "last_moved": int(moved),
+                    }
+                )
+        return pd.DataFrame(rows, columns=["day", "robot", "row", "col", "last_moved"])
+
+
+# ------------------------------------------------------------------ gridlock
+def gridlock_window(scenario: Any, horizon: int) -> int:
+    """The steps a working robot must stand still to count as frozen on a day.
+
+    The scenario's ``gridlock_window`` (:data:`DEFAULT_GRIDLOCK_WINDOW` when it
+    has none), cut to ``horizon``: on a day shorter than the window, frozen
+    means "did not move all day".
+    """
+    window = int(getattr(scenario, "gridlock_window", DEFAULT_GRIDLOCK_WINDOW))
+    return max(1, min(window, int(horizon)))
+
+
+def frozen_robots(world: World, end: int, window: int) -> np.ndarray:
+    """Robots with work that made no progress in the last ``window`` steps before ``end``.
+
+    A robot is frozen when all of these hold:
+
+    * it carries an order or has one assigned at ``end`` (an idle robot
+      standing still is not stuck);
+    * it did not move in the ticks ``end - w .. end - 1``, with
+      ``w = min(window, end)``: its last move is stamped ``<= end - w``
+      (a tick ``t`` stamps ``t + 1``; 0 means never). Robots with work never
+      sleep through skipped idle stretches, so the stamp is exact for them;
+    * it did not pick an order up or drop one off in that window either: a
+      robot may pick up an order that arrived under it without moving, and a
+      pick-station dwell (the robot held by the arm) ends in a drop-off, so a
+      robot that dwelt during the window is busy by rule, not stuck;
+    * it is not dwelling at a pick station now (``dwell_left > 0``).
+
+    Args:
+        world: The world at ``end``.
+        end: Time stamp of the end of the last tick computed (the horizon at
+            the end of a day).
+        window: The scenario's ``gridlock_window`` (steps, >= 1).
+
+    Returns:
+        0-based ids of the frozen robots, ascending.
+    """
+    if end <= 0:
+        return np.zeros(0, dtype=np.int64)  # no tick yet: nobody had a chance to move
+    view = world.view
+    since = end - min(int(window), int(end))
+    has_work = (view.robot_load != NO_ORDER) | (view.robot_order != NO_ORDER)
+    still = world.last_moved <= since
+    candidates = has_work & still & (view.dwell_left == 0)
+    if not np.count_nonzero(candidates):
+        return np.zeros(0, dtype=np.int64)
+    # Latest pickup or drop-off stamp of each robot (orders record who picked them up).
+    table = world.order_table()
+    robot = table["robot"]
+    last_event = np.zeros(world.n_robots)
+    for stamps in (table["pickup"], table["dropoff"]):
+        done = (robot >= 0) & ~np.isnan(stamps)
+        np.maximum.at(last_event, robot[done], stamps[done])
+    return np.flatnonzero(candidates & (last_event <= since)).astype(np.int64)
+
+
+def hourly_fulfilled(dropoff: np.ndarray, horizon: int, step_seconds: float) -> np.ndarray:
+    """Orders fulfilled in each whole hour of a day.
+
+    An hour is ``3600 / step_seconds`` steps; hour ``k`` (0-based) holds the
+    ticks ``t`` with ``k <= t * step_seconds / 3600 < k + 1``, and a drop-off
+    stamped ``t + 1`` counts in the hour of its tick ``t``. The last, partial
+    hour of the day is left out (its count would look like a collapse). A day
+    shorter than one hour gives a single entry, the whole day's count, so the
+    worst hour of such a day is the day itself.
+
+    Args:
+        dropoff: Drop-off time stamps of the day's orders (NaN: not fulfilled).
+        horizon: Steps of the day.
+        step_seconds: Seconds per step.
+
+    Returns:
+        One count per whole hour (int64), at least one entry.
+    """
+    t = np.asarray(dropoff, dtype=float)
+    t = t[~np.isnan(t)]
+    hours_per_step = float(step_seconds) / 3600.0
+    # The small slack keeps exact hour boundaries exact under float rounding
+    # (e.g. 36,000 steps of 0.1 s are 1.0 hours, not 0.9999...).
+    whole = math.floor(int(horizon) * hours_per_step + 1e-9)
+    if whole == 0:
+        return np.array([len(t)], dtype=np.int64)
+    hour = np.floor((t - 1.0) * hours_per_step + 1e-9).astype(np.int64)
+    return np.bincount(hour[(hour >= 0) & (hour < whole)], minlength=whole).astype(np.int64)

@@ -447,6 +447,8 @@ class Scenario(_Spec):
     """Which move each robot makes."""
     pick_station: PickStationSpec | None = None
     """Optional arm pick station at entrances (handling time per order); null: none."""
+    gridlock_window: int = Field(default=300, ge=1)
+    """Steps a robot with work must stand still at the end of a day to count as frozen."""
 
     _source: str = PrivateAttr(default="<scenario>")
     _base_dir: Path | None = PrivateAttr(default=None)

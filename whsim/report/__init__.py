@@ -9,11 +9,12 @@ one row per day, one column per robot, ``Total`` and ``Average``); see
 from __future__ import annotations
 
 from whsim.report.compare import run_folder_name, write_compare
-from whsim.report.render import write_run
+from whsim.report.render import gridlock_warnings, write_run
 from whsim.report.tables import paired_difference, seed_table, seed_table_csv, summary_frame
 from whsim.report.terminal import print_compare, print_run
 
 __all__ = [
+    "gridlock_warnings",
     "paired_difference",
     "print_compare",
     "print_run",

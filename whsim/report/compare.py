@@ -16,6 +16,9 @@ and beside them:
 ``compare_orders.png``
     Mean orders fulfilled per policy with 95 % interval error bars.
 
+Both reports open with each policy's interruption banner and gridlock
+warnings (:func:`whsim.report.render.gridlock_warnings`).
+
 Day k of every policy uses seed child k, so the same day number sees the same
 arrivals (common random numbers) and the differences are paired by day.
 """
@@ -37,6 +40,7 @@ from whsim.report.plots import compare_bars_png
 from whsim.report.render import (
     _prepare_dir,
     banner_text,
+    gridlock_warnings,
     html_figure,
     html_page,
     html_table,
@@ -313,6 +317,7 @@ class _Context:
             r.scenario.model_dump(mode="json") == first.model_dump(mode="json") for r in runs[1:]
         )
         self.banners = [(r.label, b) for r in runs if (b := banner_text(r, days_planned))]
+        self.warnings = [(r.label, w) for r in runs for w in gridlock_warnings(r)]
         self.base_label = runs[baseline].label
 
     def crn_note(self) -> str:
@@ -341,6 +346,8 @@ def _compare_md(ctx: _Context) -> str:
     out = [f"# {md_escape(ctx.title)}", ""]
     for label, banner in ctx.banners:
         out += [f"> **{md_escape(label)}: {banner}**", ""]
+    for label, line in ctx.warnings:
+        out += [f"> **Warning, {md_escape(label)}: {md_escape(line)}**", ""]
     out += [md_escape(ctx.crn_note()), ""]
     if ctx.command:
         out += [f"Command: `{shlex.join(ctx.command)}`", ""]
@@ -387,6 +394,10 @@ def _compare_html(ctx: _Context) -> str:
     body = [
         f'<div class="banner">{html.escape(label)}: {html.escape(b)}</div>'
         for label, b in ctx.banners
+    ]
+    body += [
+        f'<div class="banner alert">Warning, {html.escape(label)}: {html.escape(line)}</div>'
+        for label, line in ctx.warnings
     ]
     body.append(f"<h1>{html.escape(ctx.title)}</h1>")
     body.append(f'<p class="note">{html.escape(ctx.crn_note())}</p>')

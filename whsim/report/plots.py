@@ -26,8 +26,10 @@ if TYPE_CHECKING:
 __all__ = [
     "MAX_ROBOT_PANELS",
     "compare_bars_png",
+    "congestion_png",
     "cumulative_orders_png",
     "day_summary_png",
+    "has_congestion",
     "per_robot_bars_png",
 ]
 
@@ -124,6 +126,64 @@ def day_summary_png(run: RunResult, day: DayResult, layout: Layout | None = None
         ax.set_visible(False)
     fig.suptitle(
         f"Summary of Day {day.day}: {run.label}\n(red squares: entrances; grey: blocked cells)"
+    )
+    return _png(fig)
+
+
+def has_congestion(run: RunResult, layout: Layout) -> bool:
+    """Whether a day of ``run`` recorded blocked steps per cell (:func:`congestion_png`)."""
+    return any(len(d.blocked_by_cell) == layout.n_cells for d in run.days)
+
+
+def congestion_png(run: RunResult, layout: Layout | None = None) -> bytes:
+    """Where robots got stuck: blocked steps per cell, summed over the days.
+
+    One heatmap of the floor (one figure whatever the number of days: the
+    report stays cheap to redraw). A cell's value counts the steps robots
+    standing on it asked to move and could not. Blocked cells are grey,
+    entrances outlined in red, and the cells of robots frozen at the end of a
+    day (:func:`whsim.metrics.frozen_robots`) are marked with a cyan cross.
+    Days that did not record their blocked steps per cell are left out.
+
+    Args:
+        run: The run.
+        layout: The scenario's layout; built from ``run.scenario`` if omitted.
+    """
+    if layout is None:
+        layout = run.scenario.build_layout()
+    days = [d for d in run.days if len(d.blocked_by_cell) == layout.n_cells]
+    total = np.zeros(layout.n_cells, dtype=np.int64)
+    for d in days:
+        total += np.asarray(d.blocked_by_cell, dtype=np.int64)
+    rows, cols = layout.shape
+    # Wide enough for the two-line title even on the seed's 6 x 10 floor.
+    panel_w = float(np.clip(cols * 0.3, 6.0, 11.0))
+    fig = Figure(figsize=(panel_w + 1.6, panel_w * rows / cols + 1.4), layout="constrained")
+    ax = fig.subplots()
+    cmap = mpl.colormaps["inferno"].with_extremes(bad=_BLOCKED)
+    im = ax.imshow(layout.to_grid(total), cmap=cmap, interpolation="nearest", origin="upper")
+    ent_rc = layout.coords[layout.entrances]
+    ax.scatter(
+        ent_rc[:, 1],
+        ent_rc[:, 0],
+        marker="s",
+        s=36,
+        facecolors="none",
+        edgecolors="red",
+        linewidths=1.5,
+    )
+    frozen = [d.frozen_cells for d in days if len(d.frozen_cells)]
+    if frozen:
+        rc = np.unique(np.concatenate(frozen), axis=0)
+        ax.scatter(rc[:, 1], rc[:, 0], marker="x", s=40, color="cyan", linewidths=1.5)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    fig.colorbar(im, ax=ax, shrink=0.85, label="Blocked steps")
+    note = "cyan crosses: robots frozen at the end of a day; " if frozen else ""
+    fig.suptitle(
+        f"Congestion, blocked steps per cell over {len(days)} day(s): {run.label}\n"
+        f"({note}red squares: entrances; grey: blocked cells)",
+        fontsize="medium",
     )
     return _png(fig)
 

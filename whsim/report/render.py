@@ -13,15 +13,24 @@ A run folder holds (every file written atomically, see :mod:`whsim.atomic`):
     blocked steps and stalls.
 ``timings.csv``
     Wall-clock figures per day (the one machine-dependent file).
+``throughput.csv``
+    Orders fulfilled per whole hour of each day (``day, hour, fulfilled``;
+    :meth:`whsim.metrics.RunResult.throughput_frame`).
+``frozen.csv``
+    The robots frozen at the end of each day and their cells (``day, robot,
+    row, col, last_moved``; :meth:`whsim.metrics.RunResult.frozen_frame`).
 ``run.json``
     Provenance: whsim and library versions, git commit, scenario, seeds,
     policy specs, command line, ``status`` (``complete``/``incomplete``),
     days finished, timestamps.
-``cumulative_orders.png``, ``per_robot.png``, ``day_<k>_summary.png``
-    The plots (day 1 and the last day), unless ``plots=False``.
+``cumulative_orders.png``, ``per_robot.png``, ``day_<k>_summary.png``, ``congestion.png``
+    The plots (day summaries of day 1 and the last day; the congestion
+    heatmap summed over the days), unless ``plots=False``.
 ``report.md``, ``report.html``
     The readable report; the HTML file is self-contained (plots embedded as
-    data URIs, every user-provided string escaped).
+    data URIs, every user-provided string escaped). Both open with a warning
+    when a day ended in gridlock or its throughput collapsed
+    (:func:`gridlock_warnings`).
 """
 
 from __future__ import annotations
@@ -46,6 +55,7 @@ import pandas as pd
 
 from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
 from whsim.errors import WhsimError
+from whsim.metrics import gridlock_window
 from whsim.report import plots as _plots
 from whsim.report.tables import SEED_FLOAT_FORMAT, SEED_TABLE_TITLES, seed_table, summary_frame
 
@@ -58,6 +68,7 @@ __all__ = [
     "LIBRARIES",
     "banner_text",
     "git_sha",
+    "gridlock_warnings",
     "html_figure",
     "html_page",
     "html_paragraphs",
@@ -93,7 +104,10 @@ SUMMARY_FORMATS = {
 }
 """Float formats of summary columns in the reports (others use ``%.2f``)."""
 
-_PLOT_FILE = re.compile(r"^(cumulative_orders|per_robot|day_\d+_summary)\.png$")
+_PLOT_FILE = re.compile(r"^(cumulative_orders|per_robot|day_\d+_summary|congestion)\.png$")
+
+MAX_FROZEN_LISTED = 8
+"""Frozen robots a gridlock warning names before it says how many more there are."""
 
 
 # ---------------------------------------------------------------- write_run
@@ -151,6 +165,8 @@ def write_run(
     atomic_write_csv(out_dir / "timings.csv", run.timings(), index=False)
     for name, trace in run.traces().items():
         atomic_write_csv(out_dir / f"{name}.csv", trace, index=False)
+    atomic_write_csv(out_dir / "throughput.csv", run.throughput_frame(), index=False)
+    atomic_write_csv(out_dir / "frozen.csv", run.frozen_frame(), index=False)
 
     figures = _draw_figures(run, layout) if plots else []
     keep = {name for name, _, _ in figures}
@@ -162,7 +178,8 @@ def write_run(
 
     facts = scenario_facts(run, layout)
     banner = banner_text(run, days_planned)
-    parts = (run, banner, facts, distance, fulfilled, summary, figures, command)
+    warnings = gridlock_warnings(run)
+    parts = (run, banner, warnings, facts, distance, fulfilled, summary, figures, command)
     atomic_write_text(out_dir / "report.md", _report_md(*parts))
     atomic_write_text(out_dir / "report.html", _report_html(*parts))
     meta = run_metadata(
@@ -200,6 +217,14 @@ def _draw_figures(run: RunResult, layout: Layout) -> list[tuple[str, str, bytes]
                 f"day_{day.day}_summary.png",
                 f"Summary of Day {day.day}",
                 _plots.day_summary_png(run, day, layout),
+            )
+        )
+    if _plots.has_congestion(run, layout):
+        figs.append(
+            (
+                "congestion.png",
+                "Congestion: blocked steps per cell",
+                _plots.congestion_png(run, layout),
             )
         )
     figs.append(("per_robot.png", "Per robot, mean over days", _plots.per_robot_bars_png(run)))
@@ -352,6 +377,50 @@ def banner_text(run: RunResult, days_planned: int | None = None) -> str | None:
     return f"Interrupted: {done} of {planned} days finished"
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def gridlock_warnings(run: RunResult) -> list[str]:
+    """One line per day and problem: robots frozen at the end, throughput collapsed.
+
+    A day gets ``GRIDLOCK on day k: ...`` when robots with work did not move
+    in its last ``gridlock_window`` steps (``frozen_end > 0``; the first
+    :data:`MAX_FROZEN_LISTED` are named with their cells, 1-based robot ids
+    and ``(row, col)``), and ``throughput collapsed on day k: ...`` when its
+    last whole hour fulfilled less than half of its best hour. Empty when
+    every day ran freely; the reports and the CLI show these lines as a
+    warning, and the run still counts as complete.
+    """
+    out = []
+    for d in run.days:
+        n = d.frozen_end
+        if n:
+            window = gridlock_window(run.scenario, d.horizon)
+            if window < d.horizon:
+                when = f"in the last {window} steps"
+            else:  # a day no longer than the window: frozen means still all day
+                when = f"all day ({window} steps)"
+            shown = zip(
+                d.frozen_robots[:MAX_FROZEN_LISTED].tolist(),
+                d.frozen_cells[:MAX_FROZEN_LISTED].tolist(),
+                strict=True,
+            )
+            names = ", ".join(f"robot {r} at ({row}, {col})" for r, (row, col) in shown)
+            if n > MAX_FROZEN_LISTED:
+                names += f", and {n - MAX_FROZEN_LISTED} more (frozen.csv lists all)"
+            who = "robot with work" if n == 1 else "robots with work"
+            out.append(f"GRIDLOCK on day {d.day}: {n} {who} did not move {when}: {names}")
+        collapse = d.throughput_collapse()
+        if collapse is not None:
+            last, best, hour = collapse
+            out.append(
+                f"throughput collapsed on day {d.day}: {_plural(last, 'order')} in the last "
+                f"hour against {best} in the best hour (hour {hour})"
+            )
+    return out
+
+
 _FACT_KEYS = (
     ("days", "Days"),
     ("seed", "Seed"),
@@ -361,6 +430,7 @@ _FACT_KEYS = (
     ("fleet.idle", "Idle robots"),
     ("fleet.patience", "Patience (steps)"),
     ("humans.count", "Humans"),
+    ("gridlock_window", "Gridlock window (steps)"),
 )
 """Scenario keys shown in the report: a dotted path, else the last key anywhere."""
 
@@ -544,6 +614,7 @@ th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: ta
 caption { text-align: left; font-weight: 600; padding-bottom: 0.3rem; }
 .banner { background: #fff3cd; border: 1px solid #e0b400; padding: 0.7rem 1rem;
           font-weight: 600; margin-bottom: 1rem; }
+.banner.alert { background: #f8d7da; border-color: #b02a37; color: #58151c; }
 figure { margin: 1rem 0; } figure img { max-width: 100%; height: auto; }
 figcaption { color: #555; font-size: 0.9rem; } code { background: #f5f5f5; padding: 0 0.2rem; }
 .note { color: #444; }
@@ -613,13 +684,18 @@ HOW_TO_READ = (
     "Total sums the robots; Average is the mean over the finished days. Waits and lead "
     "times in the summary are in steps of {step:g} s; utilisation is the share of robot "
     "steps with an order assigned or carried. In the day summaries brighter cells saw more "
-    "arrivals or visits, grey cells are blocked and red squares are entrances."
+    "arrivals or visits, grey cells are blocked and red squares are entrances. The congestion "
+    "map counts, per cell, the steps robots standing there asked to move and could not. "
+    "frozen_end counts the robots with work that did not move in the last gridlock_window "
+    "steps of the day (frozen.csv names them), and throughput_min_hour the orders fulfilled "
+    "in the day's worst whole hour (throughput.csv has every hour)."
 )
 
 
 def _report_md(
     run: RunResult,
     banner: str | None,
+    warnings: list[str],
     facts: list[tuple[str, str]],
     distance: pd.DataFrame,
     fulfilled: pd.DataFrame,
@@ -630,6 +706,8 @@ def _report_md(
     out = [f"# {md_escape(run_title(run))}", ""]
     if banner:
         out += [f"> **{banner}**", ""]
+    for line in warnings:
+        out += [f"> **Warning: {md_escape(line)}**", ""]
     desc = getattr(run.scenario, "description", None)
     if desc:
         out += [md_escape(str(desc).strip()), ""]
@@ -669,6 +747,7 @@ def _report_md(
 def _report_html(
     run: RunResult,
     banner: str | None,
+    warnings: list[str],
     facts: list[tuple[str, str]],
     distance: pd.DataFrame,
     fulfilled: pd.DataFrame,
@@ -679,6 +758,8 @@ def _report_html(
     body = []
     if banner:
         body.append(f'<div class="banner">{html.escape(banner)}</div>')
+    for line in warnings:
+        body.append(f'<div class="banner alert">Warning: {html.escape(line)}</div>')
     body.append(f"<h1>{html.escape(run_title(run))}</h1>")
     body.append(html_paragraphs(getattr(run.scenario, "description", None), "description"))
     body += ["<h2>Scenario</h2>", html_table(_facts_frame(facts))]

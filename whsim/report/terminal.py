@@ -16,7 +16,7 @@ from rich.table import Table
 from rich.text import Text
 
 from whsim.report.compare import paired_frame, totals_frame
-from whsim.report.render import banner_text
+from whsim.report.render import banner_text, gridlock_warnings
 from whsim.report.tables import SEED_TABLE_TITLES, seed_table
 
 if TYPE_CHECKING:
@@ -97,24 +97,38 @@ def _show(console: Console, table: Table) -> None:
     console.print(table)
 
 
-def print_run(run: RunResult, console: Console) -> None:
-    """Print a run's two seed tables (and its interruption banner, if any)."""
+def print_run(run: RunResult, console: Console, *, warnings: bool = True) -> None:
+    """Print a run's two seed tables (and its interruption banner, if any).
+
+    Args:
+        run: The run.
+        console: Where to print.
+        warnings: Also print the gridlock warnings
+            (:func:`~whsim.report.render.gridlock_warnings`) above the tables;
+            the CLI passes False and prints them on stderr in its own style.
+    """
     banner = banner_text(run)
     if banner:
         console.print(Text(banner, style="bold yellow"))
+    if warnings:
+        for line in gridlock_warnings(run):
+            console.print(Text(f"Warning: {line}", style="bold red"))
     _show(console, seed_rich_table(run, "distance", console.width))
     _show(console, seed_rich_table(run, "fulfilled", console.width))
 
 
-def print_compare(runs: Sequence[RunResult], console: Console, *, baseline: int = 0) -> None:
+def print_compare(
+    runs: Sequence[RunResult], console: Console, *, baseline: int = 0, warnings: bool = True
+) -> None:
     """Print each policy's seed tables, the totals and the paired differences.
 
     The totals and differences use short column names so that they fit an
-    80-column terminal; the reports carry the full tables.
+    80-column terminal; the reports carry the full tables. ``warnings`` as in
+    :func:`print_run`.
     """
     runs = list(runs)
     for run in runs:
-        print_run(run, console)
+        print_run(run, console, warnings=warnings)
     if not runs:
         return
     totals = totals_frame(runs).rename(columns=_SHORT)
