@@ -316,7 +316,7 @@ class DayEngine:
         world.assign(self.dispatcher.assign(view))
         moves = self.navigator.moves(view, world.goals(self.idle_return))
         self.decision_seconds += _time.perf_counter() - start
-        world.step(moves, t + 1)
+        world.step(moves, t + 1, waiting=getattr(self.navigator, "waiting", None))
         self.ticks += 1
 
     # ---------------------------------------------------------------- driving
