@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from policies.base import PolicyContext, make_dispatcher, make_navigator
-from policies.navigation.pibt import PIBT, dead_end_cells, two_core
+from policies.navigation.pibt import PIBT
 from policies.navigation.pibt_kernel import plan, plan_reference
 from whsim.engine import DayEngine, simulate
 from whsim.layout import Action, Layout
@@ -157,11 +157,11 @@ def test_dead_ends_are_the_cells_off_the_two_core() -> None:
 .....
 """
     )
-    core, depth, attach = dead_end_cells(lay)
+    core, depth, attach = lay.dead_ends()
     e = lay.cell_at(0, 2)
     assert not core[e] and depth[e] == 1 and attach[e] == lay.cell_at(1, 2)
     assert core.sum() == lay.n_cells - 1
-    assert not two_core(CORRIDOR).any()  # a tree has no core
+    assert not CORRIDOR.two_core().any()  # a tree has no core
 
 
 def navigator_day(grid: str, robots: int, **fleet) -> tuple[DayEngine, World]:
@@ -305,3 +305,41 @@ def test_large_fleet_head_on_test_equals_the_matrix_test() -> None:
         swap = (tgt[:, None] == cur[None, :]) & (cur[:, None] == tgt[None, :])
         swap &= moving[:, None] & moving[None, :]
         assert np.array_equal(world._head_on(cur, tgt, moving), swap.any(axis=1))
+
+
+def test_validate_warns_about_floors_pibt_cannot_keep_moving(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    from whsim.traffic import traffic_warnings
+
+    base = """
+schema_version: 1
+name: {name}
+layout:
+  grid: |
+    {grid}
+fleet:
+  robots: {robots}
+demand:
+  orders_per_hour: 60
+  classes:
+    - {{name: A, cells: 1.0, orders: 1.0}}
+navigation:
+  policy: pibt
+"""
+    line = base.format(name="line", grid="E.....", robots=2)
+    (warning,) = traffic_warnings(parse_scenario(line))
+    assert warning.startswith("layout: the floor has no cycle")
+    crowded = base.format(name="crowded", grid="E....\n    ....#", robots=8)
+    (warning,) = traffic_warnings(parse_scenario(crowded))
+    assert "8 robots and 0 humans do not fit on the floor's 8 cells" in warning
+    ok = base.format(name="ok", grid="E...\n    ....", robots=2)
+    assert traffic_warnings(parse_scenario(ok)) == []
+    path = tmp_path / "line.yaml"
+    path.write_text(line)
+    done = subprocess.run(
+        [sys.executable, "-m", "whsim.cli", "validate", str(path)], capture_output=True, text=True
+    )
+    assert done.returncode == 0
+    assert f"{path}: warning: layout: the floor has no cycle" in done.stderr

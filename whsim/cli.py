@@ -372,8 +372,10 @@ def validate(
 ) -> None:
     """Check scenario files; print each problem as file:line: field: message."""
     from whsim.scenario import load_scenario
+    from whsim.traffic import traffic_warnings
 
     problems: list[str] = []
+    warnings: list[str] = []
     for f in files:
         try:
             scn = load_scenario(f)
@@ -381,10 +383,14 @@ def validate(
         except WhsimError as exc:
             problems.extend(str(exc).splitlines())
         else:
+            found = [f"{f}: warning: {w}" for w in traffic_warnings(scn)]
+            warnings += found
             if not OPTS.quiet and not OPTS.json:
-                out.print(f"{f}: ok ({scn.name})")
+                out.print(f"{f}: ok ({scn.name})" + (" with warnings" if found else ""))
+    for w in warnings:
+        err.print(w, markup=False, highlight=False)
     if OPTS.json:
-        out.print_json(data={"ok": not problems, "problems": problems})
+        out.print_json(data={"ok": not problems, "problems": problems, "warnings": warnings})
     for p in problems:
         err.print(p, markup=False, highlight=False)
     if problems:

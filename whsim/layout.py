@@ -160,6 +160,7 @@ class Layout:
             self._move_table = table
             self._move_table.flags.writeable = False
         self._next_action: np.ndarray | None = None
+        self._dead_ends: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self._all_pairs is not None:
             # First move (action order) down the distance field, STAY at the
             # goal or where the goal cannot be reached.
@@ -346,6 +347,68 @@ class Layout:
     def distance(self, a: Cell, b: Cell) -> int:
         """BFS distance between two cells over the static layout."""
         return int(self.distance_field(b)[a])
+
+    def two_core(self) -> np.ndarray:
+        """Per cell: it lies in the floor's 2-core (peel cells of degree <= 1 until none is left).
+
+        Cells off the 2-core form the dead ends: trees hanging off the core by
+        one cell. Every 2-core cell has two neighbours in the core.
+        """
+        nb = self.neighbors[:, 1:]
+        degree = (nb >= 0).sum(axis=1)
+        inside = np.ones(self.n_cells, dtype=bool)
+        stack = np.flatnonzero(degree <= 1).tolist()
+        while stack:
+            c = stack.pop()
+            if not inside[c]:
+                continue
+            inside[c] = False
+            for d in nb[c].tolist():
+                if d >= 0 and inside[d]:
+                    degree[d] -= 1
+                    if degree[d] <= 1:
+                        stack.append(d)
+        return inside
+
+    def dead_ends(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The floor's dead ends: ``(core, depth, attach)`` per cell.
+
+        ``core`` marks 2-core cells (:meth:`two_core`); ``depth`` is a cell's
+        distance to the core (0 in it); ``attach`` is the core cell its branch
+        hangs from (itself in the core). With no core at all (a floor without a
+        cycle), every depth is 0 and every cell its own attach cell.
+        """
+        if self._dead_ends is not None:
+            return self._dead_ends
+        core = self.two_core()
+        n = self.n_cells
+        depth = np.zeros(n, dtype=np.int64)
+        attach = np.arange(n, dtype=np.int64)
+        if core.any() and not core.all():
+            self._peel_branches(core, depth, attach)
+        for a in (core, depth, attach):
+            a.flags.writeable = False
+        self._dead_ends = (core, depth, attach)
+        return self._dead_ends
+
+    def _peel_branches(self, core: np.ndarray, depth: np.ndarray, attach: np.ndarray) -> None:
+        # Breadth-first out of the core: depth and attach cell of each dead-end cell.
+        nb = self.neighbors[:, 1:]
+        seen = core.copy()
+        off = np.concatenate([~core, [False]])  # index -1 (no neighbour) reads False
+        frontier = np.flatnonzero(core & off[nb].any(axis=1)).tolist()
+        d = 0
+        while frontier:
+            d += 1
+            nxt = []
+            for c in frontier:
+                for e in nb[c].tolist():
+                    if e >= 0 and not seen[e]:
+                        seen[e] = True
+                        depth[e] = d
+                        attach[e] = attach[c]
+                        nxt.append(e)
+            frontier = nxt
 
     def to_grid(self, values: np.ndarray, fill: float = np.nan) -> np.ndarray:
         """Scatter a per-cell vector onto the ``(rows, cols)`` grid (for heatmaps)."""

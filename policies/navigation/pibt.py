@@ -71,67 +71,12 @@ from policies.navigation.pibt_kernel import plan, plan_reference
 from whsim.layout import UNREACHABLE, Layout
 from whsim.world import NO_ORDER, WorldView
 
-__all__ = ["PIBT", "dead_end_cells", "two_core"]
+__all__ = ["PIBT"]
 
 _NO_CELLS = np.empty(0, dtype=np.int64)
 _ESCAPE_TICKS = 8  # a boxed-in human's cleared cell is held this long (it moves there w.p. 1/4)
 _OUT_FIRST = 1e9  # priority bonus of a robot leaving a dead end (above any tick count)
 _SLOT_BYTES = 128 * 2**20  # memory for the goal distance fields of one day
-
-
-def two_core(layout: Layout) -> np.ndarray:
-    """Per cell: it lies in the floor's 2-core (peel cells of degree <= 1 until none is left).
-
-    Cells off the 2-core form the dead ends: trees hanging off the core by
-    one cell. Every 2-core cell has two neighbours in the core.
-    """
-    nb = layout.neighbors[:, 1:]
-    degree = (nb >= 0).sum(axis=1)
-    inside = np.ones(layout.n_cells, dtype=bool)
-    stack = np.flatnonzero(degree <= 1).tolist()
-    while stack:
-        c = stack.pop()
-        if not inside[c]:
-            continue
-        inside[c] = False
-        for d in nb[c].tolist():
-            if d >= 0 and inside[d]:
-                degree[d] -= 1
-                if degree[d] <= 1:
-                    stack.append(d)
-    return inside
-
-
-def dead_end_cells(layout: Layout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The floor's dead ends: ``(core, depth, attach)`` per cell.
-
-    ``core`` marks 2-core cells (:func:`two_core`); ``depth`` is a cell's
-    distance to the core (0 in it); ``attach`` is the core cell its branch
-    hangs from (itself in the core). With no core at all (a floor without a
-    cycle), every depth is 0 and every cell its own attach cell.
-    """
-    core = two_core(layout)
-    n = layout.n_cells
-    depth = np.zeros(n, dtype=np.int64)
-    attach = np.arange(n, dtype=np.int64)
-    if not core.any() or core.all():
-        return core, depth, attach
-    nb = layout.neighbors[:, 1:]
-    seen = core.copy()
-    frontier = np.flatnonzero(core).tolist()
-    d = 0
-    while frontier:
-        d += 1
-        nxt = []
-        for c in frontier:
-            for e in nb[c].tolist():
-                if e >= 0 and not seen[e]:
-                    seen[e] = True
-                    depth[e] = d
-                    attach[e] = attach[c]
-                    nxt.append(e)
-        frontier = nxt
-    return core, depth, attach
 
 
 class PIBT:
@@ -159,7 +104,7 @@ class PIBT:
         self._rng = rng
         self._tie = rng.random(n)
         self._away = np.zeros(n, dtype=np.int64)  # ticks away from the goal
-        self._core, self._depth, self._attach = dead_end_cells(layout)
+        self._core, self._depth, self._attach = layout.dead_ends()
         self._has_dead_ends = bool(self._core.any() and not self._core.all())
         self._cap = np.asarray(view.cell_capacity, dtype=np.int64)
         self._is_ent = layout.is_entrance
