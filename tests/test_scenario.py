@@ -22,11 +22,13 @@ from whsim.scenario import (
 
 SHIPPED = [
     "aisles",
+    "aisles-one-lane",
     "default",
     "pick-station",
     "seed-replica",
     "seed-replica-congested",
     "warehouse-10-20",
+    "warehouse-20-40",
 ]
 
 # Line numbers below refer to this text (line 1 is `name: tiny`).
@@ -126,6 +128,14 @@ def test_congested_and_large_scenarios() -> None:
     layout = big.build_layout()
     assert layout.shape == (63, 161) and len(layout.entrances) == 10
     assert big.fleet.robots == 50
+
+    huge = load_scenario("warehouse-20-40")
+    layout = huge.build_layout()
+    assert layout.shape == (123, 321) and len(layout.entrances) == 20
+    assert huge.fleet.robots == 500 and huge.navigation.policy == "pibt"
+    # Entrances on the border columns, orders beside the shelves.
+    assert set(layout.coords[layout.entrances][:, 1].tolist()) == {1, 319}
+    assert huge.demand.cells_from == "shelf-adjacent"
 
 
 def test_shipped_map() -> None:

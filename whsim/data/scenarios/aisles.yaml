@@ -52,7 +52,7 @@ fleet:
   patience: 10             # steps blocked in a row before a robot side-steps (a stall)
 
 demand:
-  orders_per_hour: 600
+  orders_per_hour: 900
   cells_from: shelf-adjacent   # only free cells beside a shelf receive orders
   reshuffle: daily
   classes:                 # shares of the shelf-side cells (largest-remainder rounding)

@@ -5,10 +5,12 @@
 # left and right. Ten entrances (workstations) sit on the free columns just
 # inside the frame: five on column 1 and five on column 159. Fifty robots serve
 # orders that arrive at the cells beside the shelves. The aisles between
-# shelves are one lane wide: at 600 orders an hour the fleet is about a third
-# busy and clears its jams; at 900 an hour the shortest-path navigator starts
-# to gridlock (thousands of stalls an hour), so this rate is the replica's
-# choice, not a capacity claim.
+# shelves are one lane wide, so the fleet moves with the pibt navigator
+# (Priority Inheritance with Backtracking), which keeps it moving where the
+# shortest-path navigator gridlocks: at 1,200 orders an hour (24 per robot)
+# pibt fulfils 93% of the order bound over 3 h with no robot frozen, while
+# shortest-path freezes 21 robots and fulfils 75% (README, traffic table).
+# Lost arrivals (an order on a cell that still holds one) cap the rest.
 #
 # A day: orders arrive at shelf-side cells; a robot is dispatched to an order,
 # picks it up, carries it to an entrance and drops it off. Reports count, per
@@ -18,7 +20,7 @@ schema_version: 1
 name: warehouse-10-20
 description: >-
   Moving AI's warehouse-10-20-10-2-1 (63 x 161) with ten side entrances,
-  fifty robots and 600 orders an hour.
+  fifty robots on the pibt navigator and 1,200 orders an hour.
 seed: 11
 horizon: 64800             # steps per day: 18 h at one step per second
 days: 1
@@ -44,10 +46,10 @@ fleet:
   # start: omitted         # robots start on the entrances, round-robin
   idle: stay
   entrance_capacity: null  # no limit
-  patience: 10             # steps blocked in a row before a robot side-steps (a stall)
+  patience: 10             # waits in a row that count as a stall (pibt never side-steps)
 
 demand:
-  orders_per_hour: 600
+  orders_per_hour: 1200
   cells_from: shelf-adjacent   # only free cells beside a shelf receive orders
   reshuffle: daily
   classes:                 # the seed's class shares, over the shelf-side cells
@@ -61,4 +63,4 @@ humans:
 dispatch:
   policy: asnas-swap
 navigation:
-  policy: shortest-path
+  policy: pibt
