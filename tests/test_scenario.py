@@ -407,7 +407,7 @@ def test_entrance_on_a_wall(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
 def test_missing_map_and_entrances(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert problems_of(tmp_path, ON_MAP, monkeypatch) == [
         "x.yaml:3: layout.map: is neither a file (floor.map does not exist) nor a shipped map "
-        "(warehouse-10-20-10-2-1.map), got 'floor.map'",
+        "(warehouse-10-20-10-2-1.map, warehouse-20-40-10-2-1.map), got 'floor.map'",
     ]
     text = ON_MAP.replace("  entrances:\n    - [1, 1]\n    - [0, 0]\n", "")
     assert problems_of(tmp_path, text, monkeypatch) == [
@@ -419,7 +419,8 @@ def test_map_name_did_you_mean(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     text = ON_MAP.replace("floor.map", "warehouse-10-20-10-2.map")
     assert problems_of(tmp_path, text, monkeypatch) == [
         "x.yaml:3: layout.map: is neither a file (warehouse-10-20-10-2.map does not exist) "
-        "nor a shipped map (warehouse-10-20-10-2-1.map), got 'warehouse-10-20-10-2.map'. "
+        "nor a shipped map (warehouse-10-20-10-2-1.map, warehouse-20-40-10-2-1.map), "
+        "got 'warehouse-10-20-10-2.map'. "
         "Did you mean 'warehouse-10-20-10-2-1.map'?",
     ]
 
@@ -465,8 +466,9 @@ def test_policy_names_unchecked_without_registry(monkeypatch: pytest.MonkeyPatch
 def test_unknown_scenario_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     listing = (
-        "Shipped scenarios: aisles, default, pick-station, seed-replica, "
-        "seed-replica-congested, warehouse-10-20; or give the path of a YAML file."
+        "Shipped scenarios: aisles, aisles-one-lane, default, pick-station, seed-replica, "
+        "seed-replica-congested, warehouse-10-20, warehouse-20-40; or give the path of a "
+        "YAML file."
     )
     with pytest.raises(ScenarioError) as info:
         load_scenario("seed-replika")
