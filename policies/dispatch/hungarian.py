@@ -18,6 +18,13 @@ orders as possible (a maximum matching over the pairs with cost below
 ``UNREACHABLE``), one of least total cost. With every pair reachable that
 is ``min(robots, orders)`` pairs. Ties in total cost go to lower robot ids
 and earlier orders (see :func:`optimal_columns`).
+
+At scale (more than :data:`EXACT_MAX_PAIRS` robot-order pairs) the problem
+is solved on a sparse graph instead (:func:`sparse_optimal_columns`): each
+robot's :data:`NEIGHBORS` nearest orders, each order's :data:`NEIGHBORS`
+nearest robots and the pairs of the pruned ASNAS-swap assignment, solved with
+``scipy.sparse.csgraph.min_weight_full_bipartite_matching``. Below the
+threshold nothing changes.
 """
 
 from __future__ import annotations
@@ -26,11 +33,35 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
-from policies.dispatch.asnas import MatrixDispatcher
+from policies.dispatch.asnas import (
+    MatrixDispatcher,
+    greedy_assign_nearest,
+    nearest_columns,
+    swap_nearest,
+)
 from whsim.layout import UNREACHABLE
 
-__all__ = ["Hungarian", "optimal_columns"]
+__all__ = [
+    "EXACT_MAX_PAIRS",
+    "NEIGHBORS",
+    "Hungarian",
+    "optimal_columns",
+    "sparse_optimal_columns",
+]
+
+EXACT_MAX_PAIRS = 16384
+"""Instances (robots x waiting orders) up to this size take the exact path,
+:func:`optimal_columns`, unchanged; larger ones :func:`sparse_optimal_columns`.
+Higher than ASNAS's threshold: the dense solver stays faster than the sparse
+one up to about 150 robots and 150 orders on warehouse-10-20 (100 x 100: 0.9
+against 1.1 ms; 200 x 200: 2.5 against 1.5 ms)."""
+
+NEIGHBORS = 16
+"""Nearest orders of each robot, and nearest robots of each order, that
+:func:`sparse_optimal_columns` keeps as the graph's edges."""
 
 _EXACT = 2.0**53
 """Integers up to this are exact in float64, which scipy's solver works in."""
@@ -111,6 +142,90 @@ def optimal_columns(cost: np.ndarray) -> np.ndarray:
     return out
 
 
+def sparse_optimal_columns(cost: np.ndarray, k: int = NEIGHBORS) -> np.ndarray:
+    """:func:`optimal_columns` restricted to near pairs: the column of each robot, or -1.
+
+    Args:
+        cost: ``(robots, orders)`` integer costs; entries ``>= UNREACHABLE``
+            are pairs that may never be assigned.
+        k: The pairs that may be assigned are each robot's ``k`` nearest
+            orders, each order's ``k`` nearest robots (by cost, lower index on
+            ties) and the pairs of ASNAS-swap's pruned assignment
+            (:func:`~policies.dispatch.asnas.asnas_columns_at_scale`).
+
+    Returns:
+        For each row, its column, or -1: among the assignments that use only
+        those pairs, one with as many pairs as possible and, among those, the
+        least total cost.
+
+    How it differs from :func:`optimal_columns`: a pair that is near for
+    neither its robot nor its order is never used, so the result may cost
+    more, but never more than the ASNAS-swap assignment whose pairs it holds,
+    and it pairs at least as many robots (with every pair reachable,
+    ``min(robots, orders)``: as many as the exact path). Those pairs matter:
+    they reach the far orders that no robot has among its nearest (measured
+    at 1,000 robots, 600 orders and chaining: 1.017 times the optimum with
+    them, 1.14 without). Ties go to whichever optimum the sparse solver
+    returns (deterministic, but not the documented perturbation).
+
+    The graph has the smaller side (robots or orders) as rows, so that
+    ``min_weight_full_bipartite_matching`` must match every row. Where the
+    ASNAS pairs do not already match every row, each row also gets a
+    stand-in column that costs more than any set of real pairs: a row left
+    to its stand-in is unassigned, and the solver first assigns as many real
+    pairs as it can, then minimises their cost. Weights are the costs plus
+    one (the solver needs non-zero weights; every full matching has one edge
+    per row, so the shift changes no comparison).
+    """
+    n_robots, n = cost.shape
+    out = np.full(n_robots, -1, dtype=np.int64)
+    near, near_cost = nearest_columns(cost, k)
+    near_robots, _ = nearest_columns(cost.T, k)
+    start = greedy_assign_nearest(cost, near)
+    if n_robots > 1:
+        start = swap_nearest(cost, start, near, near_cost)
+    by_start = np.flatnonzero(start >= 0)
+    if not len(by_start):
+        return out  # greedy pairs a robot wherever any pair is reachable
+    robot = np.concatenate(
+        [np.repeat(np.arange(n_robots), near.shape[1]), near_robots.ravel(), by_start]
+    )
+    order = np.concatenate(
+        [near.ravel(), np.repeat(np.arange(n), near_robots.shape[1]), start[by_start]]
+    )
+    ok = (robot >= 0) & (order >= 0)
+    robot, order = robot[ok], order[ok]
+    by_robot = n_robots <= n
+    rows, cols = (robot, order) if by_robot else (order, robot)
+    n_rows, n_cols = min(n_robots, n), max(n_robots, n)
+    stand_ins = len(by_start) < n_rows
+    width = n_cols + n_rows if stand_ins else n_cols
+    # Mark the edges on a (rows, width) grid: a pair listed twice is kept
+    # once, and the marks read back in row-major order are the CSR layout.
+    grid = np.zeros(n_rows * width, dtype=bool)
+    grid[rows * width + cols] = True
+    if stand_ins:
+        grid[np.arange(n_rows) * width + n_cols + np.arange(n_rows)] = True
+    edge = np.flatnonzero(grid)
+    rows, cols = edge // width, edge % width
+    real = cols < n_cols
+    weight = np.empty(len(edge), dtype=np.float64)
+    weight[real] = (cost[rows[real], cols[real]] if by_robot else cost[cols[real], rows[real]]) + 1
+    if stand_ins:
+        weight[~real] = weight[real].max() * n_rows + 1.0
+    indptr = np.zeros(n_rows + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n_rows), out=indptr[1:])
+    graph = csr_matrix((weight, cols, indptr), shape=(n_rows, width))
+    matched_rows, matched_cols = min_weight_full_bipartite_matching(graph)
+    real = matched_cols < n_cols
+    matched_rows, matched_cols = matched_rows[real], matched_cols[real]
+    if by_robot:
+        out[matched_rows] = matched_cols
+    else:
+        out[matched_cols] = matched_rows
+    return out
+
+
 class Hungarian(MatrixDispatcher):
     """Optimal assignment of robots to orders at least total distance, re-planned every tick.
 
@@ -123,11 +238,18 @@ class Hungarian(MatrixDispatcher):
     possible get an order, at least total distance, lower robot ids and
     earlier orders first on ties. It is ASNAS's pairwise swap carried to
     its end: no exchange among any number of robots lowers the total.
-    Stateless between ticks; re-plans from scratch every tick, as ASNAS does.
+    Re-plans from the current state every tick, as ASNAS does. Above
+    ``exact_max_pairs`` robot-order pairs it solves the sparse problem of
+    :func:`sparse_optimal_columns` instead.
     """
 
     name: ClassVar[str] = "hungarian"
+    exact_max_pairs: float = EXACT_MAX_PAIRS
 
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """The optimal assignment (see :func:`optimal_columns`)."""
         return optimal_columns(cost)
+
+    def columns_at_scale(self, cost: np.ndarray) -> np.ndarray:
+        """The optimal assignment over near pairs (see :func:`sparse_optimal_columns`)."""
+        return sparse_optimal_columns(cost)
