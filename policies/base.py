@@ -120,7 +120,15 @@ class Dispatcher(Protocol):
 
 @runtime_checkable
 class Navigator(Protocol):
-    """Decides each robot's move for one tick, given its goal cell."""
+    """Decides each robot's move for one tick, given its goal cell.
+
+    Optionally, ``needs_tick(view) -> bool`` says that the navigator would
+    move robots although none has work (pibt clears dead ends and boxed-in
+    humans); the engine then ticks through the quiet stretch instead of
+    sleeping, so skipping stays identical to ticking every step. Optionally,
+    a ``waiting`` attribute (per robot, after ``moves``) marks robots that the
+    plan keeps in place away from their goal; the world counts them blocked.
+    """
 
     name: ClassVar[str]
 

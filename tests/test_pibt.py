@@ -283,6 +283,24 @@ def test_no_gridlock_on_random_floors(seed: int) -> None:
     assert not stuck.any(), (seed, world.layout.to_ascii())
 
 
+@pytest.mark.parametrize("seed", [2, 21, 38, 77])
+def test_skipping_quiet_stretches_equals_ticking_every_step(seed: int) -> None:
+    """Low demand on random floors with dead ends and humans: long quiet stretches."""
+    sc = random_scenario(seed, horizon=3000)
+    sc = sc.model_copy(update={"demand": sc.demand.model_copy(update={"orders_per_hour": 30.0})})
+    days = []
+    for skip in (True, False):
+        eng = DayEngine(sc, 1, make_dispatcher("asnas-swap"), make_navigator("pibt"),
+                        skip_idle=skip)  # fmt: skip
+        days.append((eng.run(), eng.ticks))
+    (a, ticks_a), (b, ticks_b) = days
+    assert ticks_a < ticks_b == sc.horizon
+    assert a.summary() == b.summary() | {"ticks": a.ticks}
+    for name in ("distance", "fulfilled", "blocked_steps", "idle_steps", "visits"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.orders.equals(b.orders)
+
+
 def test_same_seed_same_tables() -> None:
     sc = load_scenario("aisles", horizon=1200, days=1)
     a = simulate(sc, "asnas-swap", navigator="pibt")

@@ -273,6 +273,8 @@ class DayEngine:
         n = len(self.world.view.human_cell)
         for _ in range(self.horizon):
             self.world.move_humans(rng.integers(1, 5, size=n))
+            if self._wake is not None and not self._wake.triggered and self._nav_busy():
+                self._wake.succeed()  # a human got boxed in while the fleet slept
             yield self.env.timeout(1)
 
     def _arrivals(self):
@@ -292,7 +294,7 @@ class DayEngine:
         horizon = self.horizon
         while self._next_tick < horizon:
             t = self._next_tick
-            if self.skip_idle and not world.has_work(self.idle_return):
+            if self.skip_idle and not world.has_work(self.idle_return) and not self._nav_busy():
                 self._wake = env.event()
                 yield self._wake
                 self._wake = None
@@ -307,6 +309,12 @@ class DayEngine:
             self._next_tick = t + 1
             # t + 1 - now is exact (Sterbenz), so ticks stay on integer times.
             yield env.timeout(t + 1 - env.now)
+
+    def _nav_busy(self) -> bool:
+        # A navigator may move robots that have no work (pibt: out of dead ends,
+        # away from a boxed-in human); then the quiet stretch is ticked through.
+        needs_tick = getattr(self.navigator, "needs_tick", None)
+        return bool(needs_tick(self.world.view)) if needs_tick is not None else False
 
     def _tick(self, t: int) -> None:
         world = self.world

@@ -101,8 +101,10 @@ class PIBT:
         """Start a day: tie-breakers from the navigator stream, the floor's dead ends."""
         layout = view.layout
         n, cells = view.n_robots, layout.n_cells
-        self._rng = rng
         self._tie = rng.random(n)
+        # Tick-by-tick tie-breaks come from (day key, tick), not from a running
+        # stream, so ticks the engine skips draw nothing (skip == tick).
+        self._key = int(rng.integers(2**63))
         self._away = np.zeros(n, dtype=np.int64)  # ticks away from the goal
         self._core, self._depth, self._attach = layout.dead_ends()
         self._has_dead_ends = bool(self._core.any() and not self._core.all())
@@ -131,7 +133,8 @@ class PIBT:
         dist = self._fields.distances(goal, cand)
         occupied = view.occupancy[np.maximum(cand, 0)] > 0
         occupied[:, 0] = False
-        key = dist * 4.0 + occupied * 2.0 + self._rng.random(cand.shape)
+        ties = np.random.default_rng((self._key, int(view.now))).random(cand.shape)
+        key = dist * 4.0 + occupied * 2.0 + ties
         key[cand < 0] = np.inf
         by_key = np.argsort(key, axis=1, kind="stable")
         cands = np.take_along_axis(cand, by_key, axis=1)
@@ -157,6 +160,29 @@ class PIBT:
         )  # fmt: skip
         self.waiting = (nxt == cur) & away & ~fixed
         return np.argmax(cand == nxt[:, None], axis=1)
+
+    def needs_tick(self, view: WorldView) -> bool:
+        """Whether a tick would move a robot although no robot has work.
+
+        The engine sleeps through stretches with no work; it asks this first,
+        so that idle robots still leave dead ends (rule 2) and boxed-in humans
+        still get their cell (rule 3), exactly as when every tick is computed.
+        """
+        if self._escape is not None and np.count_nonzero(self._escape[:, 0] >= 0):
+            return True
+        cur = view.robot_cell
+        if self._has_dead_ends and np.count_nonzero(~self._core[cur] & ~self._is_ent[cur]):
+            return True  # with no work, no idle robot is parked off an entrance for good
+        layout = view.layout
+        for c in view.human_cell.tolist():
+            around = [
+                e
+                for e in layout.neighbors[c, 1:].tolist()
+                if e >= 0 and not self._is_ent[e] and not view.human_at[e]
+            ]
+            if around and all(view.occupancy[e] > 0 for e in around):
+                return True
+        return False
 
     def _escape_cells(self, view: WorldView, fixed: np.ndarray, priority: np.ndarray) -> np.ndarray:
         """Rule 3 of the module docstring: a boxed-in human gets a cell cleared beside it."""
