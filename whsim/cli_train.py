@@ -5,13 +5,16 @@
 ``--episode-steps`` ticks from the start of a day) and writes, in ``DIR``:
 
 * ``model.pt``: the trained model (``--policy ddqn-m1:model=DIR/model.pt``);
-* ``checkpoint.pt``: networks, optimiser, counters and random states,
-  written atomically every ``--checkpoint-every`` steps, at the end and on
-  Ctrl-C (exit 130); ``--resume`` continues from it up to ``--steps``
-  (the replay buffer is refilled, so a resumed run is not bit-identical to an
-  uninterrupted one);
-* ``log.csv``: :class:`~policies.learning.logger.TrainLogger` rows
-  (``kind`` step / episode / eval; TensorBoard under ``DIR/tb`` when installed);
+* ``checkpoint.pt``: networks, optimiser, replay buffer, counters, every
+  random state (exploration, replay, torch, the env's day draws) and the log
+  position, written atomically between episodes: at the first episode end
+  after every ``--checkpoint-every`` steps, at the end, and on Ctrl-C (exit
+  130) when it falls between episodes (else the last one stays). ``--resume``
+  continues from it up to ``--steps``, bit for bit: same weights and same
+  ``log.csv`` as a run never stopped (see :func:`train_superagent`);
+* ``log.csv``: :class:`~policies.learning.logger.TrainLogger`-style rows
+  (``kind`` step / episode / eval; TensorBoard under ``DIR/tb`` when
+  installed); ``--resume`` appends to it;
 * ``eval.csv``: every ``--eval-every`` steps the greedy agent runs the
   held-out days ``1..--eval-days`` in the engine (``--eval-horizon`` steps
   each, default the scenario's whole day): orders fulfilled and distance;
@@ -23,7 +26,6 @@ Defaults: :data:`~policies.learning.branching.SUPERAGENT_CONFIG`.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
@@ -74,6 +76,8 @@ class TrainResult:
     steps_per_sec: float
     out: Path
     interrupted: bool = False
+    resume_step: int | None = None
+    """The step ``checkpoint.pt`` holds (where ``--resume`` continues)."""
 
 
 def _eval_scenario(scn: Any, horizon: int | None) -> Any:
@@ -166,22 +170,33 @@ def _baseline(scenario: Any, days: int, horizon: int | None) -> dict[str, float]
     return _day_means([simulate_day(scn, k, "asnas-swap") for k in range(1, days + 1)], "")
 
 
-def _read_rows(path: Path, upto: int) -> list[dict[str, str]]:
-    if not path.is_file():
-        return []
-    with path.open(newline="") as fh:
-        return [r for r in csv.DictReader(fh) if r.get("step") and int(r["step"]) <= upto]
-
-
 def train_superagent(
     s: TrainSettings, progress: Callable[[int, int, float, float], None] | None = None
 ) -> TrainResult:
     """Train (or resume) a super-agent per ``s``; see the module docstring.
 
     ``progress(step, total, steps_per_sec, recent_return)`` is called every
-    few hundred steps. On ``KeyboardInterrupt`` the checkpoint and model are
-    written, then the interrupt is re-raised with ``exc.result`` attached.
+    250 steps and at the end.
+
+    **Exact resume.** ``checkpoint.pt`` is written only between episodes (at
+    the first episode end at or after every ``checkpoint_every`` steps, at the
+    start, at the end and on Ctrl-C when it falls there), where the env holds
+    no state but its day generator: the checkpoint keeps that generator's
+    state with the agent's (networks, optimiser, replay buffer, random states,
+    counters), the episodes and evaluations so far and the byte length of
+    ``log.csv``. ``s.resume`` cuts ``log.csv`` back to that length, appends,
+    and ends with the same weights and log as an uninterrupted run.
+
+    Raises:
+        WhsimError: Bad settings; with ``s.resume``, a checkpoint that is
+            missing or unreadable (:class:`~whsim.errors.ModelFileError`), of
+            another method, scenario or observation, or trained with another
+            seed, episode length or config.
+        KeyboardInterrupt: Re-raised after writing ``model.pt`` and the report,
+            with ``exc.result`` attached (its ``resume_step`` is where
+            ``--resume`` continues).
     """
+    from policies.learning.assign import AppendLog
     from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
     from policies.learning.logger import LOG_FIELDS, TrainLogger
     from whsim.atomic import atomic_write_bytes
@@ -199,28 +214,23 @@ def train_superagent(
     env = DispatchEnv(scn, s.method, episode_steps=s.episode_steps, obs=s.obs)
     space = env.action_space
     heads = [int(n) for n in (space.nvec if hasattr(space, "nvec") else [space.n])]
+    try:
+        config = replace(SUPERAGENT_CONFIG, seed=int(s.seed), **s.overrides)
+    except (TypeError, ValueError) as exc:
+        raise WhsimError(f"train config: {exc}") from exc
     episodes: list[dict[str, Any]] = []
     evals: list[dict[str, Any]] = []
-    old_rows: list[dict[str, str]] = []
+    log_at: int | None = None
     if s.resume:
-        if not ckpt_path.is_file():
-            raise WhsimError(f"--resume: {ckpt_path} not found; train without --resume first")
-        data = SuperAgent.read(ckpt_path)
-        if data.get("method") != s.method or list(data.get("heads", [])) != heads:
-            raise WhsimError(
-                f"--resume: {ckpt_path} is method {data.get('method')!r} with heads "
-                f"{data.get('heads')}; this run is {s.method!r} with {heads}"
-            )
+        data = _read_superagent_checkpoint(ckpt_path, s, scn.name, heads, config)
         agent = SuperAgent.from_state(data, ckpt_path)
-        extra = data.get("extra", {})
+        extra = data["extra"]
         episodes = list(extra.get("episodes", []))
         evals = list(extra.get("evals", []))
-        old_rows = _read_rows(out / "log.csv", agent.num_steps)
+        log_at = int(extra["log_bytes"])
+        env.np_random = np.random.Generator(np.random.PCG64())
+        env.np_random.bit_generator.state = dict(extra["env_rng"])
     else:
-        try:
-            config = replace(SUPERAGENT_CONFIG, seed=int(s.seed), **s.overrides)
-        except (TypeError, ValueError) as exc:
-            raise WhsimError(f"train config: {exc}") from exc
         body = "cnn" if s.obs == "grid" else "mlp"
         agent = SuperAgent(
             env.observation_space.shape,
@@ -231,34 +241,58 @@ def train_superagent(
             obs=s.obs,
             obs_schema=env.obs_schema,
         )
-    cfg = agent.config
+        # What env.reset(seed=cfg.seed) seeds; the first reset draws the first day.
+        from gymnasium.utils import seeding
+
+        env.np_random, _ = seeding.np_random(int(agent.config.seed))
     eps_at = agent.epsilon_schedule(s.steps)
     split = s.method != "m4"
     fields = (*LOG_FIELDS, *LOG_EXTRA)
+    csv_log = AppendLog(out / "log.csv", fields, resume_at=log_at)
+    tb = TrainLogger(None, out / "tb")
 
-    def save(final: bool = False) -> None:
-        extra = {"episodes": episodes, "evals": evals, "settings": _settings_json(s)}
+    def log(row: dict[str, Any], step: int, kind: str) -> None:
+        csv_log.log(row, kind=kind)
+        tb.log(row, step=step, kind=kind)
+
+    t = agent.num_steps
+    saved_at = t if s.resume else -1
+
+    def save_checkpoint() -> None:
+        # Only between episodes: the env is then just its day generator.
+        nonlocal saved_at
+        extra = {
+            "episodes": episodes,
+            "evals": evals,
+            "settings": _settings_json(s),
+            "env_rng": env.np_random.bit_generator.state,
+            "log_bytes": csv_log.tell(),
+        }
         atomic_write_bytes(ckpt_path, agent.to_bytes(checkpoint=True, extra=extra))
-        if final:
-            atomic_write_bytes(
-                out / "model.pt", agent.to_bytes(extra={"settings": extra["settings"]})
-            )
+        saved_at = t
 
-    logger = TrainLogger(out / "log.csv", out / "tb", fields=fields)
-    for row in old_rows:
-        logger.log(row, step=int(row["step"]))
-    start_step = agent.num_steps
-    raw, _ = env.reset(seed=int(cfg.seed) + start_step)
-    obs = raw
-    ep_return, ep_len = 0.0, 0
+    def save_model() -> None:
+        extra = {"settings": _settings_json(s)}
+        atomic_write_bytes(out / "model.pt", agent.to_bytes(extra=extra))
+
+    every = max(int(s.checkpoint_every), 1)
+    next_ckpt = (t // every + 1) * every if s.resume else 0
     recent: deque[float] = deque(maxlen=20)
     recent.extend(e["return"] for e in episodes[-20:])
+    start_step = t
     started = time.perf_counter()
     sps = 0.0
-    interrupted = False
-    t = start_step
+    between = True  # no episode running: the next step starts one with env.reset()
+    ep_return, ep_len = 0.0, 0
+    obs = None
     try:
         while t < s.steps:
+            if between:
+                if t >= next_ckpt:
+                    save_checkpoint()
+                    next_ckpt = (t // every + 1) * every
+                obs, _ = env.reset()
+                between = False
             epsilon = eps_at(t)
             action = agent.act(obs, epsilon)
             raw, reward, terminated, truncated, info = env.step(action if split else action[0])
@@ -269,18 +303,15 @@ def train_superagent(
             t += 1
             sps = (t - start_step) / max(time.perf_counter() - started, 1e-9)
             if t % s.log_every == 0:
-                logger.log(
-                    {
-                        "step": t,
-                        "episode": len(episodes),
-                        "td_loss": agent.last_loss,
-                        "mean_q": agent.last_mean_q,
-                        "epsilon": epsilon,
-                        "steps_per_sec": sps,
-                    },
-                    step=t,
-                    kind="step",
-                )
+                row = {
+                    "step": t,
+                    "episode": len(episodes),
+                    "td_loss": agent.last_loss,
+                    "mean_q": agent.last_mean_q,
+                    "epsilon": epsilon,
+                    "steps_per_sec": sps,
+                }
+                log(row, step=t, kind="step")
             if terminated or truncated:
                 record = {
                     "episode": len(episodes),
@@ -295,40 +326,102 @@ def train_superagent(
                 }
                 episodes.append(record)
                 recent.append(ep_return)
-                logger.log(record, step=t, kind="episode")
-                obs, _ = env.reset()
+                log(record, step=t, kind="episode")
+                between = True
                 ep_return, ep_len = 0.0, 0
             if s.eval_every and t % s.eval_every == 0:
                 ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
                 evals.append(ev)
-                logger.log(ev, step=t, kind="eval")
-            if s.checkpoint_every and t % s.checkpoint_every == 0:
-                save()
+                log(ev, step=t, kind="eval")
             if progress is not None and (t % 250 == 0 or t == s.steps):
                 progress(t, s.steps, sps, float(np.mean(recent)) if recent else math.nan)
     except KeyboardInterrupt as exc:
-        interrupted = True
-        save(final=True)
-        logger.close()
+        if between and saved_at != t:
+            save_checkpoint()  # stopped between episodes: resumable right here
+        save_model()
+        csv_log.close()
+        tb.close()
         result = TrainResult(agent.num_steps, episodes, evals, sps, out, interrupted=True)
+        result.resume_step = saved_at
         write_report(result, s, scn, agent)
         exc.result = result  # type: ignore[attr-defined]
         raise
-    finally:
-        if not interrupted:
-            logger.close()
-    save(final=True)
     if (not evals or evals[-1]["step"] != t) and (s.eval_every or s.eval_days):
         ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
         evals.append(ev)
-        save(final=True)
-    result = TrainResult(t, episodes, evals, sps, out)
+    if between:
+        save_checkpoint()  # else the last checkpoint stays, at the last episode boundary
+    save_model()
+    csv_log.close()
+    tb.close()
+    result = TrainResult(t, episodes, evals, sps, out, resume_step=saved_at)
     write_report(result, s, scn, agent)
     return result
 
 
+def _read_superagent_checkpoint(
+    path: Path, s: TrainSettings, scenario: str, heads: list[int], config: Any
+) -> dict[str, Any]:
+    """The checkpoint dict ``s.resume`` continues, checked to be this run's.
+
+    Raises:
+        ModelFileError: Missing, unreadable, or written before exact resume.
+        WhsimError: Another scenario, method, observation, seed, episode
+            length or config.
+    """
+    from policies.learning.branching import SuperAgent
+    from policies.learning.dqn import DQNConfig
+    from whsim.errors import ModelFileError
+
+    if not path.is_file():
+        raise ModelFileError(
+            f"{path}: no checkpoint to resume; train without --resume first (or check --out)"
+        )
+    data = SuperAgent.read(path)
+    extra = data.get("extra", {})
+    if "replay" not in data or "env_rng" not in extra or "log_bytes" not in extra:
+        raise ModelFileError(
+            f"{path}: not a checkpoint this whsim can resume exactly (a model file, or "
+            "written by an older version); train again without --resume"
+        )
+    if data.get("scenario") != scenario:
+        raise WhsimError(
+            f"--resume: {path} was trained on scenario {data.get('scenario')!r}, not "
+            f"{scenario!r}; resume it on its own scenario or pick another --out"
+        )
+    if data.get("method") != s.method or list(data.get("heads", [])) != heads:
+        raise WhsimError(
+            f"--resume: {path} is method {data.get('method')!r} with heads "
+            f"{data.get('heads')}; this run is {s.method!r} with {heads}"
+        )
+    settings = extra.get("settings", {})
+    theirs = {"obs": data.get("obs"), "episode_steps": settings.get("episode_steps")}
+    diff = [
+        f"--{k.replace('_', '-')} {theirs[k]} (this run {v})"
+        for k, v in (("obs", s.obs), ("episode_steps", s.episode_steps))
+        if theirs[k] != v
+    ]
+    try:
+        trained = replace(DQNConfig.from_dict(data["config"]), double=True)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{path}: incompatible super-agent checkpoint: {exc}") from exc
+    mine = replace(config, double=True)
+    diff += [
+        f"{k}={getattr(trained, k)!r} (this run {getattr(mine, k)!r})"
+        for k in trained.to_dict()
+        if getattr(trained, k) != getattr(mine, k)
+    ]
+    if diff:
+        raise WhsimError(
+            f"--resume: {path} was trained with {', '.join(diff)}; pass the same options "
+            "(e.g. --seed) to resume it exactly, or train without --resume"
+        )
+    return data
+
+
 def _settings_json(s: TrainSettings) -> dict[str, Any]:
-    d = {k: v for k, v in vars(s).items() if k != "overrides"}
+    # Not "resume": a resumed run's files must equal an uninterrupted run's.
+    d = {k: v for k, v in vars(s).items() if k not in ("overrides", "resume")}
     d["out"] = str(d["out"])
     d["overrides"] = dict(s.overrides)
     return json.loads(json.dumps(d, default=str))
@@ -555,8 +648,8 @@ def train(
             msg = "interrupted before training started; no checkpoint was written"
         else:
             msg = (
-                f"interrupted at step {partial.steps}: {target / 'checkpoint.pt'} is usable "
-                "(continue with --resume)"
+                f"interrupted at step {partial.steps}: --resume continues "
+                f"{target / 'checkpoint.pt'} from step {partial.resume_step}"
             )
         print(msg, file=sys.stderr, flush=True)
         raise typer.Exit(EXIT_INTERRUPTED) from None
@@ -603,9 +696,10 @@ def _train_assign_cli(
     from whsim.scenario import load_scenario
 
     scn = load_scenario(scenario)
-    fields = ("day", "step", "orders", "lost", "epsilon", "td_loss", "steps_per_sec")
     target.mkdir(parents=True, exist_ok=True)
-    logger = TrainLogger(target / "log.csv", target / "tb", fields=fields)
+    # train_assign writes (and on --resume appends to) log.csv; this logger is
+    # TensorBoard only.
+    logger = TrainLogger(None, target / "tb")
     bar = _training_bar("lost")
     try:
         with bar:
@@ -627,10 +721,13 @@ def _train_assign_cli(
                 command=" ".join(["whsim", *sys.argv[1:]]),
                 log=lambda row: logger.log(row, step=int(row["step"]), kind="episode"),
             )
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         logger.close()
+        day = getattr(exc, "resume_day", None)
+        where = f" from training day {day}" if day is not None else ""
         print(
-            f"interrupted: {target / 'model.pt'} and {target / 'checkpoint.pt'} are usable",
+            f"interrupted: {target / 'model.pt'} is usable; --resume continues "
+            f"{target / 'checkpoint.pt'}{where}",
             file=sys.stderr,
             flush=True,
         )

@@ -16,15 +16,30 @@ each, so the evaluation days ``1..K`` are never trained on. With
 **validation** days ``501, 502, ...`` (:data:`VALIDATION_DAY0`; neither
 training nor test days) against asnas-swap on the same days, and the best
 scoring model is kept as ``best.pt``. A "step" is one robot decision (one
-transition). Checkpoints are written atomically after every training day, at
-the end and on Ctrl-C.
+transition).
+
+**Exact resume.** ``checkpoint.pt`` is written atomically at every day
+boundary (also before day 1), never mid-day, and holds everything the next
+day depends on: both networks, Adam's state, the replay buffer (its rows, size
+and write position), the minibatch generator's and torch's random states, the
+step, update and day counters, the recent losses (the log's ``td_loss``), the
+validation rows and the byte length of ``log.csv`` then. A training day is a
+pure function of that state and its day number (the engine seeds the day, and
+the dispatcher's exploration, from the day), so ``resume=True`` continues with
+the next day and ends with the same weights and the same ``log.csv`` as an
+uninterrupted run with the same seed and settings. Ctrl-C writes ``model.pt``
+from the current weights and leaves the last day-boundary checkpoint; a resumed
+run truncates ``log.csv`` to the checkpoint's length (dropping only rows of
+the day it redoes) and appends.
 """
 
 from __future__ import annotations
 
+import csv
 import math
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -39,13 +54,91 @@ from policies.dispatch.ddqn import (
     Decision,
     QModel,
 )
+from whsim.errors import ModelFileError, WhsimError
 
-__all__ = ["TRAIN_DAY_BASE", "VALIDATION_DAY0", "AssignTrainer", "evaluate_days", "train_assign"]
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "CHECKPOINT_VERSION",
+    "LOG_COLUMNS",
+    "TRAIN_DAY_BASE",
+    "VALIDATION_DAY0",
+    "AppendLog",
+    "AssignTrainer",
+    "evaluate_days",
+    "read_checkpoint",
+    "train_assign",
+]
+
+CHECKPOINT_FORMAT = "whsim.assign-checkpoint"
+"""The ``format`` field of an ``assign`` training checkpoint."""
+CHECKPOINT_VERSION = 2
+"""Version 2 holds the full training state (version 1 had no replay buffer)."""
+LOG_COLUMNS = ("day", "step", "orders", "lost", "epsilon", "td_loss", "steps_per_sec")
+"""The columns of ``log.csv`` (one row per training day)."""
+_LOSS_WINDOW = 200
+"""The log's ``td_loss`` is the mean of the last this many losses (all a resume needs)."""
 
 TRAIN_DAY_BASE = 1_000_000
 """Training day k is day ``TRAIN_DAY_BASE + k`` of the scenario (never an evaluation day)."""
 VALIDATION_DAY0 = 501
 """First validation day (model selection); test days are ``1..K``."""
+
+
+class AppendLog:
+    """A training log CSV that a resumed run continues instead of rewriting.
+
+    Rows are written as :class:`~policies.learning.logger.TrainLogger` writes
+    them (``csv.DictWriter``, unknown keys ignored, None empty). A new log
+    writes the header; a resumed one (``resume_at`` set) first cuts the file
+    back to ``resume_at`` bytes, the length its checkpoint recorded, so the
+    rows before it stay untouched and rows of redone work are not doubled.
+
+    Args:
+        path: The CSV file (its folder must exist).
+        fields: The columns.
+        resume_at: Byte length to continue from, or None for a new log.
+
+    Raises:
+        ModelFileError: ``resume_at`` is set but the file is missing or shorter.
+    """
+
+    def __init__(self, path: Path, fields: Sequence[str], resume_at: int | None = None) -> None:
+        self.path = Path(path)
+        self.fields = tuple(fields)
+        if resume_at is None:
+            self._file = self.path.open("w", newline="", encoding="utf-8")
+            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
+            self._csv.writeheader()
+        else:
+            size = self.path.stat().st_size if self.path.is_file() else -1
+            if size < int(resume_at):
+                have = "missing" if size < 0 else f"{size} bytes"
+                raise ModelFileError(
+                    f"{self.path}: the checkpoint continues a log of {resume_at} bytes, but "
+                    f"the file is {have}; restore it or train without --resume"
+                )
+            with self.path.open("r+b") as fh:
+                fh.truncate(int(resume_at))
+            self._file = self.path.open("a", newline="", encoding="utf-8")
+            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
+        self._file.flush()
+
+    def log(self, row: Mapping[str, Any], kind: str = "") -> None:
+        """Write one row (``kind`` fills a ``kind`` column when there is one)."""
+        data = {k: ("" if v is None else v) for k, v in row.items()}
+        if kind:
+            data["kind"] = kind
+        self._csv.writerow(data)
+
+    def tell(self) -> int:
+        """The file's length in bytes once every row so far is on disk."""
+        self._file.flush()
+        return os.fstat(self._file.fileno()).st_size
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        if not self._file.closed:
+            self._file.close()
 
 
 class _Net:
@@ -213,12 +306,20 @@ class AssignTrainer:
         return m.to_bytes(extra)
 
     def checkpoint_bytes(self, scenario: str, extra: dict) -> bytes:
+        """The full training state (see the module docstring) as ``torch.save`` bytes.
+
+        Take it only at a day boundary (no open transitions). Everything is a
+        tensor, a list or a plain value, so ``torch.load(weights_only=True)``
+        reads it back.
+        """
         import io
 
         import torch
 
+        n = self.size
         data = {
-            "format": "whsim.assign-checkpoint",
+            "format": CHECKPOINT_FORMAT,
+            "version": CHECKPOINT_VERSION,
             "config": asdict(self.config),
             "features": list(FEATURES),
             "scenario": scenario,
@@ -226,21 +327,122 @@ class AssignTrainer:
             "updates": self.updates,
             "online": self.online.module.state_dict(),
             "target": self.target.module.state_dict(),
+            "optimizer": self.opt.state_dict(),
+            "replay": {
+                "size": n,
+                "pos": self.pos,
+                "phi": torch.from_numpy(self.phi[:n].copy()),
+                "rew": torch.from_numpy(self.rew[:n].copy()),
+                "disc": torch.from_numpy(self.disc[:n].copy()),
+                "nxt": torch.from_numpy(self.nxt[:n].copy()),
+                "nmask": torch.from_numpy(self.nmask[:n].copy()),
+            },
+            "rng": _plain_state(self.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+            "losses": [float(x) for x in self.losses[-_LOSS_WINDOW:]],
             "extra": extra,
         }
         buf = io.BytesIO()
         torch.save(data, buf)
         return buf.getvalue()
 
-    def load_checkpoint(self, path: Path) -> dict:
+    def restore(self, data: Mapping[str, Any]) -> dict:
+        """Continue from a :func:`read_checkpoint` dict; returns its ``extra``.
+
+        Raises:
+            ModelFileError: A field is missing or does not fit this trainer.
+        """
         import torch
 
-        data = torch.load(path, map_location="cpu", weights_only=True)
-        self.online.module.load_state_dict(data["online"])
-        self.target.module.load_state_dict(data["target"])
-        self.steps = int(data["steps"])
-        self.updates = int(data["updates"])
+        try:
+            self.online.module.load_state_dict(data["online"])
+            self.target.module.load_state_dict(data["target"])
+            self.opt.load_state_dict(data["optimizer"])
+            rep = data["replay"]
+            n = int(rep["size"])
+            for name in ("phi", "rew", "disc", "nxt", "nmask"):
+                dst = getattr(self, name)
+                src = rep[name].numpy()
+                if src.shape != (n, *dst.shape[1:]):
+                    raise ValueError(f"replay {name}: shape {tuple(src.shape)}, want {n} rows")
+                dst[:n] = src
+            self.size, self.pos = n, int(rep["pos"])
+            self.rng.bit_generator.state = dict(data["rng"])
+            torch.set_rng_state(data["torch_rng"])
+            self.steps = int(data["steps"])
+            self.updates = int(data["updates"])
+            self.losses = [float(x) for x in data["losses"]]
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+            raise ModelFileError(f"incompatible assign checkpoint: {exc}") from exc
+        self.sync_model()
         return dict(data.get("extra", {}))
+
+
+def _plain_state(obj: Any) -> Any:
+    """A numpy bit-generator state as dicts and ints (``weights_only`` reads them)."""
+    if isinstance(obj, Mapping):
+        return {str(k): _plain_state(v) for k, v in obj.items()}
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def read_checkpoint(path: Path) -> dict:
+    """The dict of an ``assign`` checkpoint, checked for format and version.
+
+    Raises:
+        ModelFileError: Missing, unreadable (corrupt, truncated, not a torch
+            file), another method's checkpoint, or an older version.
+    """
+    import torch
+
+    p = Path(path)
+    if not p.is_file():
+        raise ModelFileError(
+            f"{p}: no checkpoint to resume; train without --resume first (or check --out)"
+        )
+    try:
+        data = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise ModelFileError(
+            f"{p}: not a readable checkpoint ({type(exc).__name__}); train again without --resume"
+        ) from exc
+    fmt = data.get("format") if isinstance(data, dict) else type(data).__name__
+    if fmt != CHECKPOINT_FORMAT:
+        what = "a super-agent (m1..m5) checkpoint" if fmt == "whsim.superagent" else repr(fmt)
+        raise ModelFileError(
+            f"{p}: is {what}, not a --method assign checkpoint; resume it with its own "
+            "--method or pick another --out"
+        )
+    if data.get("version") != CHECKPOINT_VERSION:
+        raise ModelFileError(
+            f"{p}: checkpoint version {data.get('version')!r} cannot be resumed exactly "
+            f"(this whsim needs version {CHECKPOINT_VERSION}); train again without --resume"
+        )
+    return data
+
+
+def _check_resumable(path: Path, data: Mapping[str, Any], scenario: str, cfg: AssignConfig) -> None:
+    """Refuse a checkpoint of another scenario or with other settings (an inexact resume).
+
+    Raises:
+        WhsimError: The scenario or a config field (the seed included) differs.
+    """
+    if data.get("scenario") != scenario:
+        raise WhsimError(
+            f"--resume: {path} was trained on scenario {data.get('scenario')!r}, not "
+            f"{scenario!r}; resume it on its own scenario or pick another --out"
+        )
+    mine = asdict(cfg)
+    theirs = dict(data.get("config", {}))
+    diff = [
+        f"{k}={theirs.get(k)!r} (this run {v!r})" for k, v in mine.items() if theirs.get(k) != v
+    ]
+    if diff:
+        raise WhsimError(
+            f"--resume: {path} was trained with {', '.join(diff)}; pass the same options "
+            "(e.g. --seed) to resume it exactly, or train without --resume"
+        )
 
 
 def evaluate_days(
@@ -285,8 +487,8 @@ def train_assign(
     Args:
         scenario: The resolved scenario.
         steps: Transitions (robot decisions) to train for.
-        out: Output folder (``model.pt``, ``checkpoint.pt``, ``report.md``,
-            ``learning_curve.png``; ``best.pt`` and ``validation.csv`` with
+        out: Output folder (``model.pt``, ``checkpoint.pt``, ``log.csv``,
+            ``report.md``, ``learning_curve.png``; ``best.pt`` and ``validation.csv`` with
             ``eval_every``).
         seed: Training seed.
         eval_days: Test days ``1..eval_days`` scored at the end (0: none).
@@ -297,10 +499,19 @@ def train_assign(
         overrides: :class:`AssignConfig` fields to change.
         resume: Continue ``out/checkpoint.pt``.
         progress: ``progress(step, total, steps_per_sec, recent_return)``.
-        log: Called with each training day's row.
+        log: Called with each training day's row (``out/log.csv`` gets it anyway).
         command: The command line, for the report.
 
-    Returns a summary dict (steps, days, seconds, evaluation vs asnas-swap).
+    Returns:
+        A summary dict (steps, days, seconds, evaluation vs asnas-swap).
+
+    Raises:
+        ModelFileError: ``resume`` without a readable ``out/checkpoint.pt`` of
+            this method, or a ``log.csv`` shorter than the checkpoint says.
+        WhsimError: ``resume`` with a checkpoint of another scenario or with
+            other settings (seed, overrides).
+        KeyboardInterrupt: Re-raised after writing ``model.pt``; its
+            ``resume_day`` attribute is the day ``resume=True`` starts with.
     """
     import torch
 
@@ -310,15 +521,24 @@ def train_assign(
     torch.set_num_threads(1)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg = replace(AssignConfig(), seed=int(seed), **(overrides or {}))
+    try:
+        cfg = replace(AssignConfig(), seed=int(seed), **(overrides or {}))
+    except TypeError as exc:
+        raise WhsimError(f"train config: {exc}") from exc
     trainer = AssignTrainer(cfg, scenario.name)
     history: list[dict] = []
-    day0 = 0
+    validation: list[dict] = []
+    k = 0
+    log_at: int | None = None
     ckpt = out / "checkpoint.pt"
-    if resume and ckpt.is_file():
-        extra = trainer.load_checkpoint(ckpt)
+    if resume:
+        data = read_checkpoint(ckpt)
+        _check_resumable(ckpt, data, scenario.name, cfg)
+        extra = trainer.restore(data)
         history = list(extra.get("history", []))
-        day0 = int(extra.get("days", 0))
+        validation = list(extra.get("validation", []))
+        k = int(extra.get("days", 0))
+        log_at = int(extra.get("log_bytes", 0))
     train_scn = scenario.model_copy(update={"horizon": int(cfg.train_horizon)})
     chaining = str(scenario.dispatch.params.get("chaining", "false")).lower() == "true"
     nav = scenario.navigation.params
@@ -327,19 +547,31 @@ def train_assign(
 
     started = time.perf_counter()
     step0 = trainer.steps
-    k = day0
     val_scn = scenario
     if eval_horizon is not None:
         val_scn = scenario.model_copy(update={"horizon": int(eval_horizon)})
     val = list(range(VALIDATION_DAY0, VALIDATION_DAY0 + int(val_days)))
     val_base: list[int] = []
-    validation: list[dict] = []
-    best = -math.inf
+    best = max((v["mean_diff"] for v in validation), default=-math.inf)
     next_eval = (trainer.steps // eval_every + 1) * eval_every if eval_every else math.inf
+    csv_log = AppendLog(out / "log.csv", LOG_COLUMNS, resume_at=log_at)
+
+    def extra_now() -> dict:
+        return {
+            "history": history,
+            "days": k,
+            "validation": validation,
+            "log_bytes": csv_log.tell(),
+        }
+
+    saved_days = k
 
     def save(final: bool) -> None:
-        extra = {"history": history, "days": k, "validation": validation}
+        # Called only between days: the checkpoint must be a day boundary.
+        nonlocal saved_days
+        extra = extra_now()
         atomic_write_bytes(ckpt, trainer.checkpoint_bytes(scenario.name, extra))
+        saved_days = k
         if final:
             atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra))
 
@@ -359,17 +591,21 @@ def train_assign(
             atomic_write_bytes(out / "best.pt", trainer.model_bytes(scenario.name, extra))
 
     try:
+        if not resume:
+            save(final=False)  # day 0: a Ctrl-C during day 1 leaves something to resume
         while trainer.steps < steps:
-            k += 1
             trainer.start_day()
             d = DDQNDispatcher.from_model(trainer.sync_model(), chaining=chaining)
             d.epsilon = trainer.epsilon(trainer.steps, steps)
             d.recorder = trainer.record
-            eng = DayEngine(train_scn, TRAIN_DAY_BASE + k, d, ParkNavigator(give_way=give_way))
+            day = TRAIN_DAY_BASE + k + 1
+            eng = DayEngine(train_scn, day, d, ParkNavigator(give_way=give_way))
             res = eng.run()
             trainer.end_day()
+            k += 1
             sps = (trainer.steps - step0) / max(time.perf_counter() - started, 1e-9)
-            loss = float(np.mean(trainer.losses[-200:])) if trainer.losses else math.nan
+            losses = trainer.losses[-_LOSS_WINDOW:]
+            loss = float(np.mean(losses)) if losses else math.nan
             row = {
                 "day": k,
                 "step": trainer.steps,
@@ -380,6 +616,7 @@ def train_assign(
                 "steps_per_sec": sps,
             }
             history.append(row)
+            csv_log.log(row)
             if log is not None:
                 log(row)
             if progress is not None:
@@ -388,10 +625,15 @@ def train_assign(
                 validate()
                 next_eval = (trainer.steps // eval_every + 1) * eval_every
             save(final=False)
-    except KeyboardInterrupt:
-        save(final=True)
+    except KeyboardInterrupt as exc:
+        # The checkpoint stays at the last day boundary (a half day cannot be
+        # resumed exactly); model.pt gets the weights as they are now.
+        atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra_now()))
+        csv_log.close()
+        exc.resume_day = saved_days + 1  # type: ignore[attr-defined]
         raise
     save(final=True)
+    csv_log.close()
     summary: dict = {
         "steps": trainer.steps,
         "days": k,

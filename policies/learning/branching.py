@@ -33,9 +33,11 @@ with one action entry per head.
 ``torch.load(weights_only=True)``: ``format`` (``"whsim.superagent"``),
 ``version``, ``method``, ``whsim_version``, ``scenario``, ``seed``, ``config``, ``heads``,
 ``obs`` (``"flat"`` / ``"grid"``), ``obs_schema``, ``body``, and the state
-dicts. A checkpoint adds the optimiser, the step counters and the random
-states, so training resumes where it stopped (the replay buffer is not
-saved: it refills before learning restarts). A missing, corrupt or
+dicts. A checkpoint adds what resuming needs to continue bit for bit: the
+optimiser, the step and update counters, the last loss and mean Q (logged), the
+exploration, replay and torch random states and the replay buffer itself
+(``replay``: its stored rows as tensors, size and write position; see
+:meth:`~policies.learning.replay.ReplayBuffer.state`). A missing, corrupt or
 incompatible file raises :class:`~whsim.errors.ModelFileError` naming the path.
 """
 
@@ -366,6 +368,12 @@ class SuperAgent:
             data["explore_rng"] = _plain(self._explore_rng.bit_generator.state)
             data["replay_rng"] = _plain(self.buffer._rng.bit_generator.state)
             data["torch_rng"] = torch.get_rng_state()
+            data["last_loss"] = float(self.last_loss)
+            data["last_mean_q"] = float(self.last_mean_q)
+            data["replay"] = {
+                k: torch.from_numpy(v) if isinstance(v, np.ndarray) else _plain(v)
+                for k, v in self.buffer.state().items()
+            }
         if extra:
             data["extra"] = _plain(dict(extra))
         return data
@@ -397,8 +405,10 @@ class SuperAgent:
         try:
             data = torch.load(p, map_location="cpu", weights_only=True)
         except Exception as exc:
+            # One line: torch's own message runs to several paragraphs.
             raise ModelFileError(
-                f"{p}: not a readable super-agent model file ({type(exc).__name__}: {exc})"
+                f"{p}: not a readable super-agent model file ({type(exc).__name__}; "
+                "corrupt, truncated or not written by whsim)"
             ) from exc
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else type(data).__name__
@@ -416,7 +426,8 @@ class SuperAgent:
     ) -> SuperAgent:
         """Rebuild an agent (and, for a checkpoint, its training state) from :meth:`state`.
 
-        ``training=False`` (acting only) allocates a one-slot replay buffer.
+        ``training=False`` (acting only) allocates a one-slot replay buffer
+        and skips a checkpoint's replay rows.
         """
         try:
             config = DQNConfig.from_dict(data["config"])
@@ -440,6 +451,13 @@ class SuperAgent:
                 agent._explore_rng.bit_generator.state = dict(data["explore_rng"])
                 agent.buffer._rng.bit_generator.state = dict(data["replay_rng"])
                 torch.set_rng_state(data["torch_rng"])
+                agent.last_loss = float(data.get("last_loss", math.nan))
+                agent.last_mean_q = float(data.get("last_mean_q", math.nan))
+                if training and "replay" in data:
+                    rep = data["replay"]
+                    agent.buffer.load_state(
+                        {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in rep.items()}
+                    )
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise ModelFileError(f"{path}: incompatible super-agent model file: {exc}") from exc
         return agent

@@ -24,7 +24,8 @@ buffer; the same generator state and the same calls give the same batches.
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple
+from collections.abc import Mapping
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, DTypeLike, NDArray
@@ -170,6 +171,52 @@ class ReplayBuffer:
         self._pos = 0
         self._size = 0
         self._on_clear()
+
+    def state(self) -> dict[str, Any]:
+        """Everything :meth:`load_state` needs to continue bit for bit.
+
+        The stored rows (``[:len(self)]`` of each array, oldest slot order
+        kept), the write position, the size and the sampling generator's
+        state, as numpy arrays and plain values (the caller converts the
+        arrays for its file format).
+        """
+        n = self._size
+        return {
+            "capacity": self._capacity,
+            "pos": self._pos,
+            "size": n,
+            "obs": self._obs[:n].copy(),
+            "next_obs": self._next_obs[:n].copy(),
+            "actions": self._actions[:n].copy(),
+            "rewards": self._rewards[:n].copy(),
+            "terminated": self._terminated[:n].copy(),
+            "truncated": self._truncated[:n].copy(),
+            "rng": self._rng.bit_generator.state,
+        }
+
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore a :meth:`state` of a buffer with the same capacity and shapes.
+
+        Raises:
+            ValueError: If the capacity, the size or an array's shape does not fit.
+        """
+        if int(state["capacity"]) != self._capacity:
+            raise ValueError(
+                f"replay state: capacity {state['capacity']} does not match {self._capacity}"
+            )
+        n, pos = int(state["size"]), int(state["pos"])
+        if not (0 <= n <= self._capacity and 0 <= pos < self._capacity):
+            raise ValueError(f"replay state: size {n} / pos {pos} outside [0, {self._capacity}]")
+        for name in ("obs", "next_obs", "actions", "rewards", "terminated", "truncated"):
+            dst = getattr(self, f"_{name}")
+            src = np.asarray(state[name])
+            if src.shape != (n, *dst.shape[1:]):
+                raise ValueError(
+                    f"replay state: {name} must have shape {(n, *dst.shape[1:])}, got {src.shape}"
+                )
+            dst[:n] = src
+        self._size, self._pos = n, pos
+        self._rng.bit_generator.state = dict(state["rng"])
 
     def sample(self, batch_size: int) -> Batch:
         """Draw ``batch_size`` transitions uniformly, with replacement.
@@ -502,6 +549,24 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         priority = np.abs(err) + self._eps
         self._max_priority = max(self._max_priority, float(priority.max(initial=0.0)))
         self._tree.update(idx, priority**self._alpha)
+
+    def state(self) -> dict[str, Any]:
+        """:meth:`ReplayBuffer.state` plus the priorities and the beta anneal counter."""
+        out = super().state()
+        out["priorities"] = self._tree.leaves()[: self._size]
+        out["max_priority"] = self._max_priority
+        out["sample_calls"] = self._sample_calls
+        return out
+
+    def load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore a :meth:`state` (the sum tree is rebuilt from the stored leaves)."""
+        super().load_state(state)
+        self._tree.clear()
+        leaves = np.asarray(state["priorities"], dtype=np.float64)
+        if leaves.size:
+            self._tree.update(np.arange(leaves.size), leaves)
+        self._max_priority = float(state["max_priority"])
+        self._sample_calls = int(state["sample_calls"])
 
     def _on_add(self, index: int) -> None:
         self._tree.update(index, self._max_priority**self._alpha)
