@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from floors import random_scenario
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from policies.base import PolicyContext, make_dispatcher, make_navigator
@@ -17,7 +17,6 @@ from whsim.scenario import load_scenario, parse_scenario
 from whsim.world import World
 
 CONTEXT = PolicyContext(idle_return=False, horizon=1000, day=1)
-WINDOW = 300
 
 
 def kernel(layout: Layout, cur, cands, *, order=None, goal=None, loaded=None, fixed=None,
@@ -191,11 +190,9 @@ navigation:
     return eng, eng.world
 
 
-def frozen(world: World, horizon: int) -> np.ndarray:
-    """Robots with work that did not move in the last WINDOW steps (the summary's frozen_end)."""
-    v = world.view
-    work = (v.robot_load >= 0) | (v.robot_order >= 0)
-    return work & (horizon - world.last_moved >= WINDOW) & (v.dwell_left == 0)
+def frozen_end(engine: DayEngine) -> int:
+    """The day's ``frozen_end``: robots with work and no progress in the last 300 steps."""
+    return int(engine.result().summary()["frozen_end"])
 
 
 def test_dead_end_entrance_below_the_fleet_size_does_not_deadlock() -> None:
@@ -211,7 +208,7 @@ def test_dead_end_entrance_below_the_fleet_size_does_not_deadlock() -> None:
         eng.run_until(t + 1)
         world.check_invariants()
     day = eng.result()
-    assert not frozen(world, eng.horizon).any()
+    assert frozen_end(eng) == 0
     # Every robot delivers; a one-slot entrance at the end of a notch caps the
     # rate near one drop-off per 4 ticks (in, out, and the next one in).
     assert day.fulfilled.sum() >= 400
@@ -267,8 +264,11 @@ def test_compiled_kernel_equals_the_reference_on_random_floors(seed: int) -> Non
     eng.run()
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(st.integers(0, 2**31 - 1))
+@example(131073)  # an order arriving under a robot at the very end: progress, not a freeze
 def test_no_gridlock_on_random_floors(seed: int) -> None:
     """One-lane aisles, dead-end entrances and pockets, capacity 1-3, 0-3 humans,
     robots up to a third of the free cells: invariants hold every tick and
@@ -279,8 +279,7 @@ def test_no_gridlock_on_random_floors(seed: int) -> None:
     for t in range(sc.horizon):
         eng.run_until(t + 1)
         world.check_invariants()
-    stuck = frozen(world, sc.horizon)
-    assert not stuck.any(), (seed, world.layout.to_ascii())
+    assert frozen_end(eng) == 0, (seed, world.layout.to_ascii())
 
 
 @pytest.mark.parametrize("seed", [2, 21, 38, 77])
