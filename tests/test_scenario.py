@@ -515,7 +515,8 @@ def test_round_trip(name: str) -> None:
     assert parse_scenario(scenario.to_yaml(), base_dir=scenario.base_dir) == scenario
 
 
-def test_round_trip_of_explicit_cells_and_params() -> None:
+def test_round_trip_of_explicit_cells_and_params(registry: None) -> None:
+    # The stand-in registry knows no parameters, so any param round-trips.
     text = TINY.replace("cells: 2,", "cells: [[1, 0]],").replace("cells: 0.5,", "cells: [[2, 2]],")
     text += "dispatch:\n  policy: random\n  params: {k: 3, flag: true, rate: 0.5, mode: x}\n"
     scenario = parse_scenario(text)

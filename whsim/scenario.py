@@ -16,6 +16,39 @@ together); the second needs the floor plan (entrances and start cells on free
 cells, explicit demand cells among the cells that can receive orders) and the
 policy registry (dispatcher and navigator names).
 
+Limits: a scenario is user input, so every size that costs memory or time
+has a ceiling, checked while loading (``file:line: field: must be <= N, got
+V``, exit 2 in the CLI) before anything that large is built. Each is at least
+ten times what the largest shipped scenario uses:
+
+=========================  ==============  ==========================================
+constant                   ceiling         what it bounds
+=========================  ==============  ==========================================
+``MAX_FILE_BYTES``         1 MiB           a scenario file, and a ``layout.map`` file
+``MAX_YAML_DEPTH``         32              nesting of mappings and lists in the YAML
+``MAX_YAML_VALUES``        20,000          YAML values, each alias counted in full
+``MAX_GRID_CELLS``         250,000         squares of the floor (rows x columns)
+``MAX_ENTRANCES``          100             entrances
+``MAX_ROBOTS``             10,000          ``fleet.robots`` (and at most the free cells)
+``MAX_HUMANS``             10,000          ``humans.count`` (and the free cells left)
+``MAX_HORIZON``            10,000,000      ``horizon``, ``gridlock_window``, ``patience``
+``MAX_ROBOT_STEPS``        1,000,000,000   ``horizon x fleet.robots`` (robot-steps a day)
+``MAX_DAYS``               10,000          ``days``
+``MAX_ORDERS_PER_DAY``     2,000,000       expected orders a day: ``orders_per_hour x
+                                           horizon x step_seconds / 3600``
+``MAX_STEP_SECONDS``       86,400          ``step_seconds``
+``MAX_SEED``               2**64 - 1       ``seed``
+=========================  ==============  ==========================================
+
+Every number must be finite (no ``.inf`` or ``.nan``), and ``true``/``false``
+are never numbers (``horizon: true`` is an error, not 1). YAML anchors and
+aliases are allowed within ``MAX_YAML_VALUES``; an alias inside its own anchor
+(a recursive structure) is not.
+
+The floor must also be usable: an entrance that no other free cell reaches
+(walled in), or a demand cell that no robot reaches from an entrance, is an
+error naming the cells, because every order there would be lost silently.
+
 Example::
 
     scenario = load_scenario("seed-replica", days=1)
@@ -28,6 +61,8 @@ from __future__ import annotations
 import difflib
 import io
 import math
+import re
+import sys
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -50,10 +85,18 @@ from pydantic_core import PydanticCustomError
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq, TaggedScalar
 from ruamel.yaml.error import YAMLError
+from ruamel.yaml.events import (
+    AliasEvent,
+    MappingEndEvent,
+    MappingStartEvent,
+    ScalarEvent,
+    SequenceEndEvent,
+    SequenceStartEvent,
+)
 from ruamel.yaml.scalarstring import LiteralScalarString
 
-from whsim.errors import ScenarioError, did_you_mean
-from whsim.layout import Layout, LayoutError, read_moving_ai_map
+from whsim.errors import ScenarioError, WhsimError, did_you_mean
+from whsim.layout import UNREACHABLE, Layout, LayoutError, read_moving_ai_map
 
 __all__ = [
     "DemandClass",
@@ -82,6 +125,40 @@ Problem = tuple[Where, str]
 SHARE_TOLERANCE = 1e-6
 """How far the order shares of the demand classes may sum from 1."""
 
+# ---------------------------------------------------------------- limits
+# The ceilings of the table in the module docstring. Shipped scenarios use at
+# most: a 2 KB file, depth 5, 200 values, 39,483 squares (123 x 321), 20
+# entrances, 500 robots, 2 humans, 64,800 steps, 32.4 M robot-steps a day,
+# 5 days and 144,000 orders a day.
+MAX_FILE_BYTES = 1 << 20
+"""Bytes of a scenario file or a ``layout.map`` file (read at most this plus one)."""
+MAX_YAML_DEPTH = 32
+"""Nesting of YAML mappings and lists (the YAML composer recurses per level)."""
+MAX_YAML_VALUES = 20_000
+"""YAML values (scalars, mappings, lists), an alias counting its anchor's values in full."""
+MAX_GRID_CELLS = 250_000
+"""Squares of the floor, rows x columns (free or not)."""
+MAX_ENTRANCES = 100
+"""Entrances (the layout keeps a distance field per entrance)."""
+MAX_ROBOTS = 10_000
+"""Robots; also at most the free cells of the floor."""
+MAX_HUMANS = 10_000
+"""Humans; also at most the free cells the robots leave."""
+MAX_HORIZON = 10_000_000
+"""Steps a day (116 days at one step per second); also bounds windows counted in steps."""
+MAX_ROBOT_STEPS = 1_000_000_000
+"""``horizon x fleet.robots``: robot moves simulated in a day."""
+MAX_DAYS = 10_000
+"""Days of a run."""
+MAX_ORDERS_PER_DAY = 2_000_000
+"""Expected orders a day, ``orders_per_hour x horizon x step_seconds / 3600``."""
+MAX_STEP_SECONDS = 86_400.0
+"""Seconds a step stands for."""
+MAX_SEED = 2**64 - 1
+"""The largest root seed."""
+MAX_SHOWN_CELLS = 10
+"""Cells a message lists before ``and N more``."""
+
 _NO_VALUE = object()
 
 
@@ -90,6 +167,8 @@ def _show(value: Any) -> str:
     """A value as the user would have written it in YAML, kept short."""
     if isinstance(value, bool):
         text = "true" if value else "false"
+    elif isinstance(value, float) and not math.isfinite(value):
+        text = ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
     elif value is None:
         text = "null"
     elif isinstance(value, str):
@@ -149,6 +228,8 @@ def _largest_remainder(quotas: Sequence[float], seats: int) -> list[int]:
 
 
 def _check_param(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise PydanticCustomError("param_type", "must be a finite number")
     if isinstance(value, (str, int, float, bool)):
         return value
     raise PydanticCustomError("param_type", "must be a string, a number or true/false")
@@ -171,13 +252,35 @@ def _any_of(schema: dict[str, Any]) -> None:
     schema["anyOf"] = schema.pop("oneOf")
 
 
+def _no_bool_int(value: Any) -> Any:
+    # bool is an int in Python, but `horizon: true` is a mistake, not 1 step.
+    if isinstance(value, bool):
+        raise PydanticCustomError("int_type", "must be an integer")
+    return value
+
+
+def _no_bool_float(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise PydanticCustomError("float_type", "must be a number")
+    return value
+
+
+Int = Annotated[int, BeforeValidator(_no_bool_int)]
+"""An integer field: ``true`` and ``false`` are refused, never read as 1 and 0."""
+
+Float = Annotated[float, BeforeValidator(_no_bool_float)]
+"""A number field: ``true`` and ``false`` are refused (finiteness is the models' config)."""
+
+Cell = tuple[Int, Int]
+"""A ``[row, col]`` field (:data:`Coord`, with integers that are not booleans)."""
+
 ParamValue = Annotated[str | int | float | bool, BeforeValidator(_check_param)]
 """A policy parameter: a string, a number or a boolean."""
 
 CellsSpec = Annotated[
-    Annotated[int, Field(ge=1), Tag("count")]
+    Annotated[int, Field(ge=1, le=MAX_GRID_CELLS), Tag("count")]
     | Annotated[float, Field(gt=0, le=1), Tag("share")]
-    | Annotated[list[Coord], Field(min_length=1), Tag("list")],
+    | Annotated[list[Cell], Field(min_length=1), Tag("list")],
     Discriminator(
         _cells_kind,
         custom_error_type="cells_type",
@@ -189,8 +292,12 @@ CellsSpec = Annotated[
 
 
 class _Spec(BaseModel):
+    # allow_inf_nan=False: every float is finite (`.inf` steps or rates are mistakes).
     model_config = ConfigDict(
-        extra="forbid", validate_assignment=True, use_attribute_docstrings=True
+        extra="forbid",
+        validate_assignment=True,
+        use_attribute_docstrings=True,
+        allow_inf_nan=False,
     )
 
 
@@ -206,7 +313,7 @@ class LayoutSpec(_Spec):
     """ASCII rows: '.' free, '#' shelf or wall, 'E' entrance (several allowed)."""
     map: str | None = None
     """A Moving AI .map file, relative to the scenario's folder, or a shipped map's name."""
-    entrances: list[Coord] | None = None
+    entrances: list[Cell] | None = Field(default=None, max_length=MAX_ENTRANCES)
     """[row, col] of each entrance; required with 'map', not allowed with 'grid'."""
 
     @field_validator("grid")
@@ -220,6 +327,21 @@ class LayoutSpec(_Spec):
             rows.pop()
         if not rows:
             raise PydanticCustomError("grid", "the grid is empty")
+        # Sizes first: the character checks below walk every square.
+        width = max(len(row) for row in rows)
+        if len(rows) * width > MAX_GRID_CELLS:
+            raise PydanticCustomError(
+                "grid",
+                "must be <= {n} squares (rows x columns), got {r} x {c} = {rc}",
+                {"n": MAX_GRID_CELLS, "r": len(rows), "c": width, "rc": len(rows) * width},
+            )
+        entrances = sum(row.count("E") for row in rows)
+        if entrances > MAX_ENTRANCES:
+            raise PydanticCustomError(
+                "grid",
+                "must have <= {n} entrances ('E'), got {e}",
+                {"n": MAX_ENTRANCES, "e": entrances},
+            )
         for r, row in enumerate(rows, start=1):
             bad = next((c for c, ch in enumerate(row, start=1) if ch not in ".#E"), None)
             if bad is not None:
@@ -260,17 +382,17 @@ class LayoutSpec(_Spec):
 class FleetSpec(_Spec):
     """The robots: how many, where they start, what they do when idle."""
 
-    robots: int = Field(ge=1)
+    robots: Int = Field(ge=1, le=MAX_ROBOTS)
     """Number of robots."""
     capacity: Literal[1] = 1
     """Orders a robot carries at once."""
-    start: list[Coord] | None = None
+    start: list[Cell] | None = Field(default=None, max_length=MAX_ROBOTS)
     """[row, col] of each robot's start; default: the entrances, round-robin."""
     idle: Literal["stay", "return"] = "stay"
     """What an idle robot does: stay where it is, or return to its nearest entrance."""
-    entrance_capacity: int | None = Field(default=None, ge=1)
+    entrance_capacity: Int | None = Field(default=None, ge=1, le=MAX_ROBOTS)
     """Robots one entrance holds at a time; null means no limit."""
-    patience: int = Field(default=10, ge=1)
+    patience: Int = Field(default=10, ge=1, le=MAX_HORIZON)
     """Steps blocked in a row before a robot side-steps (and a stall is counted)."""
 
     @field_validator("capacity", mode="before")
@@ -299,14 +421,14 @@ class DemandClass(_Spec):
     """Label used in reports."""
     cells: CellsSpec = Field(json_schema_extra=_any_of)
     """An exact count (int >= 1), a share of the demand cells (float in (0, 1]), or a list."""
-    orders: float = Field(ge=0)
+    orders: Float = Field(ge=0)
     """This class's share of the orders; the shares of all classes sum to 1."""
 
 
 class DemandSpec(_Spec):
     """Where and how often orders arrive."""
 
-    orders_per_hour: float = Field(ge=0)
+    orders_per_hour: Float = Field(ge=0)
     """Mean order arrival rate over the whole warehouse (per simulated hour)."""
     cells_from: Literal["all", "shelf-adjacent"] = "all"
     """Cells that receive orders: all free non-entrance cells, or those beside a blocked cell."""
@@ -358,11 +480,11 @@ class DemandSpec(_Spec):
 class HumansSpec(_Spec):
     """People walking the floor: moving obstacles for the robots."""
 
-    count: int = Field(default=0, ge=0)
+    count: Int = Field(default=0, ge=0, le=MAX_HUMANS)
     """Number of humans."""
     motion: Literal["random-walk"] = "random-walk"
     """How they move."""
-    start: list[Coord] | None = None
+    start: list[Cell] | None = Field(default=None, max_length=MAX_HUMANS)
     """[row, col] of each human's start; default: drawn at random each day."""
 
     @model_validator(mode="after")
@@ -396,13 +518,13 @@ class PickStationSpec(_Spec):
     (``pip install whsim[learn]``).
     """
 
-    entrances: Literal["all"] | list[Coord] = "all"
+    entrances: Literal["all"] | list[Cell] = "all"
     """The entrances with a station: all, or a [[row, col], ...] list of entrances."""
-    seconds_per_action: float = Field(default=0.5, gt=0)
+    seconds_per_action: Float = Field(default=0.5, gt=0, le=3600)
     """Simulated seconds per arm action (one 1-degree step of A1-A5)."""
     model: str = "default"
     """The arm policy file (REINFORCE or DQN .pt); default: the shipped project-4 model."""
-    samples: int = Field(default=200, ge=1, le=100_000)
+    samples: Int = Field(default=200, ge=1, le=100_000)
     """Goal draws the policy is rolled out on to build the handling-time table."""
 
 
@@ -425,13 +547,13 @@ class Scenario(_Spec):
     """Scenario name; a shipped scenario's file name is its name."""
     description: str = ""
     """One or two lines for reports."""
-    seed: int = Field(default=0, ge=0)
+    seed: Int = Field(default=0, ge=0, le=MAX_SEED)
     """Root of every random stream (arrivals, classes, humans, policies)."""
-    horizon: int = Field(default=64_800, ge=1)
+    horizon: Int = Field(default=64_800, ge=1, le=MAX_HORIZON)
     """Steps per day (64,800 = 18 hours at one step per second)."""
-    days: int = Field(default=1, ge=1)
+    days: Int = Field(default=1, ge=1, le=MAX_DAYS)
     """Days to simulate; day k uses child k of the seed."""
-    step_seconds: float = Field(default=1.0, gt=0)
+    step_seconds: Float = Field(default=1.0, gt=0, le=MAX_STEP_SECONDS)
     """Simulated seconds per step."""
     layout: LayoutSpec
     """The floor plan."""
@@ -447,8 +569,30 @@ class Scenario(_Spec):
     """Which move each robot makes."""
     pick_station: PickStationSpec | None = None
     """Optional arm pick station at entrances (handling time per order); null: none."""
-    gridlock_window: int = Field(default=300, ge=1)
+    gridlock_window: Int = Field(default=300, ge=1, le=MAX_HORIZON)
     """Steps a robot with work must stand still at the end of a day to count as frozen."""
+
+    @model_validator(mode="after")
+    def _within_budget(self) -> Scenario:
+        # Products of fields that are each in range: what a day costs.
+        problems: list[Problem] = []
+        steps = self.horizon * self.fleet.robots
+        if steps > MAX_ROBOT_STEPS:
+            message = (
+                f"horizon x fleet.robots (robot-steps a day) must be <= {MAX_ROBOT_STEPS}, "
+                f"got {self.horizon} x {self.fleet.robots} = {steps}"
+            )
+            problems.append(_at(("horizon",), message))
+        orders = self.demand.orders_per_hour * self.horizon * self.step_seconds / 3600
+        if orders > MAX_ORDERS_PER_DAY:
+            message = (
+                "expected orders a day (orders_per_hour x horizon x step_seconds / 3600) "
+                f"must be <= {MAX_ORDERS_PER_DAY}, got {orders:.6g}"
+            )
+            problems.append(_at(("demand", "orders_per_hour"), message))
+        if problems:
+            raise _invalid(problems)
+        return self
 
     _source: str = PrivateAttr(default="<scenario>")
     _base_dir: Path | None = PrivateAttr(default=None)
@@ -632,18 +776,120 @@ def _build_and_check(sc: Scenario) -> tuple[Layout | None, list[Problem]]:
         path = _resolve_map(str(spec.map), sc.base_dir)
         if isinstance(path, str):
             return None, [_at(("layout", "map"), path)]
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            message = f"the map file must be <= {MAX_FILE_BYTES} bytes, got {size}"
+            return None, [_at(("layout", "map"), message)]
         try:
             free = read_moving_ai_map(path)
         except LayoutError as exc:
             return None, [_at(("layout", "map"), str(exc))]
+        except ValueError as exc:  # not UTF-8 text, say
+            return None, [_at(("layout", "map"), f"{path}: not a Moving AI map ({exc})")]
+        if free.size > MAX_GRID_CELLS:
+            rows, cols = free.shape
+            message = (
+                f"must be <= {MAX_GRID_CELLS} squares (rows x columns), "
+                f"got {rows} x {cols} = {free.size}"
+            )
+            return None, [_at(("layout", "map"), message)]
         entrances = spec.entrances or []
         problems = _cell_problems(free, entrances, ("layout", "entrances"), "entrance")
         if problems:
             return None, problems
-        layout = Layout(free, entrances, name=sc.name)
-    return layout, (
+        try:
+            layout = Layout(free, entrances, name=sc.name)
+        except LayoutError as exc:
+            return None, [_at(("layout", "map"), str(exc))]
+    problems = (
         _crowd_problems(sc, layout) + _demand_problems(sc, layout) + _station_problems(sc, layout)
     )
+    # Reachability needs valid start and demand cells, so it comes last.
+    return layout, problems or _reach_problems(sc, layout)
+
+
+def _cells_text(cells: Sequence[Coord]) -> str:
+    """``(1, 2), (3, 4) and 5 more``: at most :data:`MAX_SHOWN_CELLS` cells."""
+    shown = ", ".join(f"({r}, {c})" for r, c in cells[:MAX_SHOWN_CELLS])
+    more = len(cells) - MAX_SHOWN_CELLS
+    return shown + (f" and {more} more" if more > 0 else "")
+
+
+def _reach_problems(sc: Scenario, layout: Layout) -> list[Problem]:
+    """Entrances walled in, and demand cells no robot reaches from an entrance.
+
+    Either loses orders silently: an order on a cell no robot reaches waits
+    all day, and a robot on a walled-in entrance never leaves it. Robots move
+    in the static layout's 4-neighbourhood, so reachability is its connected
+    components (humans only ever block a cell for a while).
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = layout.n_cells
+    moves = layout.neighbors
+    src = np.repeat(np.arange(n), moves.shape[1])
+    dst = moves.ravel()
+    ok = dst >= 0
+    graph = csr_matrix((np.ones(int(ok.sum()), dtype=np.int8), (src[ok], dst[ok])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    coords = [(int(r), int(c)) for r, c in layout.coords.tolist()]
+    floor: Where = ("layout", "grid") if sc.layout.grid is not None else ("layout", "map")
+    problems: list[Problem] = []
+
+    with_floor = np.zeros(int(label.max()) + 1, dtype=bool)
+    with_floor[label[~layout.is_entrance]] = True
+    walled = [int(e) for e in layout.entrances if not with_floor[label[e]]]
+    if walled:
+        cells = _cells_text([coords[e] for e in walled])
+        message = (
+            f"entrances walled in (no other free cell reaches them): {cells}; "
+            "open a neighbouring cell or remove the entrance"
+        )
+        if sc.layout.grid is not None:
+            problems.append(_at(floor, message))
+        else:
+            listed = [int(e) for e in layout.entrances]
+            for e in walled[:MAX_SHOWN_CELLS]:
+                message = "is walled in (no other free cell reaches it); open a neighbouring cell"
+                problems.append(_at(("layout", "entrances", listed.index(e)), message, coords[e]))
+
+    # A robot serves the cells of its component, and only where it holds an entrance.
+    if sc.fleet.start is not None:
+        starts = np.array([layout.cell_at(r, c) for r, c in sc.fleet.start], dtype=np.int64)
+    else:  # round-robin over the listed entrances, as the engine places them
+        starts = layout.entrances[: sc.fleet.robots]
+    with_entrance = np.zeros_like(with_floor)
+    with_entrance[label[layout.entrances]] = True
+    for i, cell in enumerate(starts.tolist() if sc.fleet.start is not None else []):
+        if not with_entrance[label[cell]]:
+            message = "is a cell from which no entrance is reachable; the robot could never deliver"
+            problems.append(_at(("fleet", "start", i), message, list(coords[cell])))
+    served = np.zeros_like(with_floor)
+    served[label[starts]] = True
+    served &= with_entrance
+    explicit = sc.explicit_class_cells(layout)
+    demand = np.concatenate(explicit) if explicit is not None else sc.demand_cells(layout)
+    lost = demand[~served[label[demand]]]
+    unreachable = lost[layout.entrance_distance[lost] >= UNREACHABLE]
+    if len(unreachable):
+        block = "with '#'" if sc.layout.grid is not None else "in the map"
+        cells = _cells_text([coords[c] for c in unreachable.tolist()])
+        message = (
+            f"demand cells no entrance reaches (every order there is lost): {cells}; "
+            f"open a path to them or block them {block}"
+        )
+        problems.append(_at(floor, message))
+    unstaffed = lost[layout.entrance_distance[lost] < UNREACHABLE]
+    if len(unstaffed):
+        cells = _cells_text([coords[c] for c in unstaffed.tolist()])
+        message = (
+            f"demand cells no robot reaches from an entrance (every order there is lost): "
+            f"{cells}; start a robot in their part of the floor"
+        )
+        where: Where = ("fleet", "start" if sc.fleet.start is not None else "robots")
+        problems.append(_at(where, message))
+    return problems
 
 
 def _station_problems(sc: Scenario, layout: Layout) -> list[Problem]:
@@ -699,6 +945,10 @@ def _crowd_problems(sc: Scenario, layout: Layout) -> list[Problem]:
     entrances = [(int(r), int(c)) for r, c in layout.coords[layout.entrances]]
     room = layout.n_cells - len(entrances)  # free cells that are not entrances
     problems: list[Problem] = []
+    if fleet.robots > layout.n_cells:
+        # Also what keeps the engine's default start list (and the fleet) small.
+        message = f"must be <= {layout.n_cells}, the free cells of the floor"
+        return [_at(("fleet", "robots"), message, fleet.robots)]
     if fleet.start is not None:
         problems += _cell_problems(layout.free, fleet.start, ("fleet", "start"), "robot", entrances)
         robot_cells = set(fleet.start)
@@ -770,6 +1020,34 @@ def _policy_problems(sc: Scenario) -> list[Problem]:
         if name not in known:
             hint = did_you_mean(name, known) or f" Available: {_one_of(sorted(known))}."
             problems.append(_at((field, "policy"), f"unknown {kind} {name!r}.{hint}"))
+        else:
+            problems += _param_problems(getattr(sc, field), field, kind)
+    return problems
+
+
+def _param_problems(spec: PolicySpec, field: str, kind: str) -> list[Problem]:
+    """``params`` keys (and ``policy: NAME:key=value`` keys) the policy does not accept.
+
+    Caught here, at the key's line, instead of when the run builds the policy.
+    """
+    try:
+        from policies.base import policy_params
+
+        accepted = list(policy_params(kind, spec.name))
+    except (ImportError, WhsimError):  # no registry, or a policy needing an extra
+        return []
+    listed = ", ".join(accepted) or "none"
+    inline = [item.partition("=")[0].strip() for item in spec.policy.partition(":")[2].split(";")]
+    problems: list[Problem] = []
+    for key, where in [
+        *((k, (field, "params", k)) for k in spec.params),
+        *((k, (field, "policy")) for k in inline if k),
+    ]:
+        if key not in accepted:
+            match = difflib.get_close_matches(key, accepted, n=1, cutoff=0.5)
+            hint = f"did you mean {match[0]!r}?" if match else f"its parameters: {listed}"
+            message = f"{kind} {spec.name!r} has no parameter {key!r}; {hint}"
+            problems.append(_at(where, message))
     return problems
 
 
@@ -784,8 +1062,19 @@ def _read_yaml(text: str, source: str) -> tuple[Any, dict[Where, int]]:
         The data and each value's line: a scalar's own line, a mapping's or
         list's key line, a list item's line.
     """
+    _check_size(text, source)
     try:
         doc = YAML(typ="rt").load(text)
+    except (RecursionError, ValueError) as exc:
+        # Python refuses to read integers of more than sys.get_int_max_str_digits().
+        digits = sys.get_int_max_str_digits()
+        huge = re.search(rf"\d{{{digits + 1},}}", text) if digits else None
+        if huge is not None:
+            line = text.count("\n", 0, huge.start()) + 1
+            message = f"numbers must have <= {digits} digits, got {huge.end() - huge.start()}"
+        else:
+            line, message = 1, f"cannot be read: {str(exc).splitlines()[0] if str(exc) else exc!r}"
+        raise ScenarioError(f"{source}:{line}: (yaml): {message}") from None
     except YAMLError as exc:
         mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
         line = mark.line + 1 if mark is not None else 1
@@ -797,6 +1086,61 @@ def _read_yaml(text: str, source: str) -> tuple[Any, dict[Where, int]]:
     if tagged:
         raise ScenarioError(_format(tagged, source, lines))
     return data, lines
+
+
+def _check_size(text: str, source: str) -> None:
+    """Refuse YAML nested or expanding past the limits, before it is composed.
+
+    One pass over the parser's events, which keeps no tree and stops at the
+    first limit passed: the composer recurses per nesting level, and an
+    alias is a reference that the plain copy expands, so a file of a few
+    lines of aliases (a billion laughs) would otherwise grow without bound.
+    A syntax error is left to the real load, which reports it.
+
+    Raises:
+        ScenarioError: At the line where a limit was passed.
+    """
+    if len(text) > MAX_FILE_BYTES:
+        message = f"(file): size must be <= {MAX_FILE_BYTES} bytes, got {len(text)}"
+        raise ScenarioError(f"{source}:1: {message}")
+    depth = values = 0
+    sizes: dict[Any, int] = {}  # anchor -> values it expands to
+    open_: list[tuple[Any, int]] = []  # collections being read: (anchor, values before)
+    line = 1
+    try:
+        for event in YAML(typ="safe", pure=True).parse(text):
+            line = event.start_mark.line + 1 if event.start_mark is not None else line
+            if isinstance(event, (MappingStartEvent, SequenceStartEvent)):
+                depth, values = depth + 1, values + 1
+                open_.append((event.anchor, values - 1))
+                if depth > MAX_YAML_DEPTH:
+                    message = f"nesting must be <= {MAX_YAML_DEPTH} levels deep, got {depth}"
+                    raise ScenarioError(f"{source}:{line}: (yaml): {message}")
+            elif isinstance(event, (MappingEndEvent, SequenceEndEvent)):
+                depth -= 1
+                anchor, before = open_.pop()
+                if anchor is not None:
+                    sizes[anchor] = values - before
+            elif isinstance(event, ScalarEvent):
+                values += 1
+                if event.anchor is not None:
+                    sizes[event.anchor] = 1
+            elif isinstance(event, AliasEvent):
+                if any(anchor == event.anchor for anchor, _ in open_):
+                    message = (
+                        f"alias *{event.anchor} is inside its own anchor; "
+                        "recursive structures are not supported"
+                    )
+                    raise ScenarioError(f"{source}:{line}: (yaml): {message}")
+                values += sizes.get(event.anchor, 1)
+            if values > MAX_YAML_VALUES:
+                message = (
+                    f"values must be <= {MAX_YAML_VALUES} (an alias counts its anchor's "
+                    f"values each time), got {values} by this line"
+                )
+                raise ScenarioError(f"{source}:{line}: (yaml): {message}")
+    except (YAMLError, ValueError):
+        return
 
 
 def _plain(node: Any, where: Where, lines: dict[Where, int], tagged: list[Problem]) -> Any:
@@ -892,6 +1236,12 @@ def _translate(error: Mapping[str, Any], data: Any) -> list[Problem]:
     if kind == "literal_error":
         expected = ctx["expected"].replace(" or ", ", ")
         return [_at(where, f"must be {'one of ' if ',' in expected else ''}{expected}", value)]
+    if kind == "finite_number":
+        return [_at(where, "must be a finite number", value)]
+    pair = bool(where) and isinstance(where[-1], int)  # a [row, col] item of a list
+    if kind == "too_long" and not pair:
+        message = f"must have <= {ctx['max_length']} items"
+        return [_at(where, message, _Raw(str(ctx.get("actual_length", "more"))))]
     if kind in ("too_short", "too_long"):
         # A list field (`classes: []`), or a cell with the wrong count of numbers.
         empty = isinstance(where[-1], str) if where else True
@@ -1004,7 +1354,12 @@ def load_scenario(
     """
     path = _find_scenario(source)
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as file:
+            raw = file.read(MAX_FILE_BYTES + 1)  # never more: the file may be huge
+        if len(raw) > MAX_FILE_BYTES:
+            message = f"(file): size must be <= {MAX_FILE_BYTES} bytes, got more"
+            raise ScenarioError(f"{source}:1: {message}")
+        text = raw.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{source}: cannot read the scenario ({exc})") from None
     shown = str(source) if Path(source).is_file() else str(path)

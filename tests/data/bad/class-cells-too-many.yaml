@@ -1,0 +1,14 @@
+# more class cells than demand cells
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 20, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,14 @@
+# an infinite share
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: .inf}
+    - {name: B, cells: 0.5, orders: 0.4}

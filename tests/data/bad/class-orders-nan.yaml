@@ -1,0 +1,14 @@
+# a NaN share
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: .nan}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,15 @@
+# a capacity that builds a huge start list
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+  entrance_capacity: 1000000000000
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,15 @@
+# entrances with a grid
+name: bad
+layout:
+  entrances: [[0, 2]]
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,14 @@
+# an entrance's region with no robot
+name: bad
+layout:
+  grid: |
+    ##E##
+    ..#..
+    E.#..
+fleet:
+  robots: 1
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,12 @@
+# an entrance on a wall of the map
+name: bad
+layout:
+  map: pocket.map
+  entrances: [[0, 0]]
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,12 @@
+# a boolean row of an entrance
+name: bad
+layout:
+  map: pocket.map
+  entrances: [[true, 1]]
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

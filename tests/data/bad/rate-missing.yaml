@@ -1,0 +1,13 @@
+# required rate left out
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

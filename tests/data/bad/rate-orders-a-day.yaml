@@ -1,0 +1,14 @@
+# 3.6 M expected orders a day
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 200000
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,15 @@
+# a boolean row of a start cell
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+  start: [[true, 0], [1, 1]]
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

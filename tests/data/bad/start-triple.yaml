@@ -1,0 +1,15 @@
+# a cell with three numbers
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+  start: [[1, 1], [1, 2, 3]]
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}

@@ -1,0 +1,55 @@
+# 40 nested mappings
+name: bad
+layout:
+  grid: |
+    ##E##
+    .....
+    .....
+fleet:
+  robots: 2
+demand:
+  orders_per_hour: 10
+  classes:
+    - {name: A, cells: 2, orders: 0.6}
+    - {name: B, cells: 0.5, orders: 0.4}
+k0:
+  k1:
+    k2:
+      k3:
+        k4:
+          k5:
+            k6:
+              k7:
+                k8:
+                  k9:
+                    k10:
+                      k11:
+                        k12:
+                          k13:
+                            k14:
+                              k15:
+                                k16:
+                                  k17:
+                                    k18:
+                                      k19:
+                                        k20:
+                                          k21:
+                                            k22:
+                                              k23:
+                                                k24:
+                                                  k25:
+                                                    k26:
+                                                      k27:
+                                                        k28:
+                                                          k29:
+                                                            k30:
+                                                              k31:
+                                                                k32:
+                                                                  k33:
+                                                                    k34:
+                                                                      k35:
+                                                                        k36:
+                                                                          k37:
+                                                                            k38:
+                                                                              k39:
+                                                                                v: 1

@@ -1,0 +1,2 @@
+# an empty file
+# nothing here

@@ -1,0 +1,2 @@
+# a bare string
+just some words
