@@ -226,11 +226,11 @@ def _settings(tmp: Path, name: str, method: str = "m1", **kw: Any) -> TrainSetti
     s = TrainSettings(
         str(_tiny(tmp, 2 if method in ("m2", "m4") else 1)),
         method,
-        steps=700,
+        steps=600,
         out=tmp / name,
         seed=2,
         episode_steps=50,
-        eval_every=350,
+        eval_every=300,
         eval_days=1,
         eval_horizon=40,
         checkpoint_every=100,
@@ -275,11 +275,11 @@ def test_superagent_resume_is_exact(
         train_superagent(_settings(tmp_path, "run", method, resume=True), _stop_at(500))
     assert exc.value.result.resume_step == 500
     got = train_superagent(_settings(tmp_path, "run", method, resume=True))
-    assert got.steps == ref.steps == 700
+    assert got.steps == ref.steps == 600
     _assert_same_run(ref.out, got.out, ("eval.csv",))
     _assert_same_tensors(_drop_wall_clock(got.episodes), _drop_wall_clock(ref.episodes))
     kinds = [r["kind"] for r in csv.DictReader((got.out / "log.csv").open())]
-    assert kinds.count("episode") == 14 and kinds.count("eval") == 2  # none lost or doubled
+    assert kinds.count("episode") == 12 and kinds.count("eval") == 2  # none lost or doubled
 
 
 def test_superagent_resume_refuses_what_it_cannot_continue(tmp_path: Path) -> None:
