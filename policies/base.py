@@ -9,7 +9,15 @@ installed package can add more through the entry-point groups
 ``whsim.dispatchers`` and ``whsim.navigators`` (``name = "module:Class"``).
 On the command line a policy is ``NAME`` or ``NAME:key=value;key=value``,
 e.g. ``asnas-swap:chaining=true``; values are converted to the type of the
-parameter's default.
+parameter's default, and a key given twice is an error.
+
+Numeric parameters have ranges, checked when the policy is built (before its
+constructor runs): a class declares them as ``param_ranges: ClassVar[dict[str,
+tuple[lo, hi]]]`` (``None`` for an open end, both ends inclusive), e.g.
+``{"epsilon": (0, 1)}``; :data:`PARAM_RANGES` holds the built-in policies'
+ranges by name, and a class attribute overrides its entry there. A value out
+of range is a :class:`~whsim.errors.PolicyParamError` such as ``navigator
+'sensor-q': epsilon must be in [0, 1], got 2``.
 """
 
 from __future__ import annotations
@@ -30,14 +38,17 @@ if TYPE_CHECKING:
     from whsim.world import WorldView
 
 __all__ = [
+    "PARAM_RANGES",
     "Dispatcher",
     "Navigator",
     "PolicyContext",
     "PolicySpec",
     "available_dispatchers",
     "available_navigators",
+    "check_policy_params",
     "make_dispatcher",
     "make_navigator",
+    "param_ranges",
     "parse_policy_spec",
     "policy_params",
 ]
@@ -69,6 +80,31 @@ _BUILTIN: dict[str, dict[str, str]] = {
     },
 }
 _GROUPS = {"dispatcher": "whsim.dispatchers", "navigator": "whsim.navigators"}
+
+Range = tuple[float | None, float | None]
+"""``(lo, hi)``, both inclusive; ``None`` leaves that end open."""
+
+PARAM_RANGES: dict[str, dict[str, dict[str, Range]]] = {
+    "dispatcher": {
+        "milp": {
+            "epoch": (1, None),
+            "k": (1, None),
+            "horizon": (1, None),
+            "time_limit": (0, None),
+            "work_limit": (0, None),
+            "threads": (1, None),
+            "seed": (0, None),
+        },
+    },
+    "navigator": {},
+}
+"""Ranges of the built-in policies' numeric parameters: kind -> name -> parameter -> range.
+
+Kept here for built-in policies whose classes declare none (``ddqn``,
+``dqn`` and ``sensor-q`` declare theirs as ``param_ranges``, which overrides an
+entry here). Parameters not listed (booleans, strings such as ``model`` or
+``milp``'s ``latency``) have no range.
+"""
 
 
 @dataclass(frozen=True)
@@ -163,18 +199,30 @@ def parse_policy_spec(spec: str, params: Mapping[str, Any] | None = None) -> Pol
 
     ``params`` (e.g. from a scenario's ``params:``) come first; the spec's own
     ``key=value`` pairs override them. Values stay strings here; they are
-    converted when the policy is built.
+    converted (and range-checked) when the policy is built.
+
+    Raises:
+        PolicyParamError: An item is not ``key=value``, or a key is given twice
+            in ``spec`` (``chaining=true;chaining=false``: which one was meant?).
     """
     name, _, rest = spec.strip().partition(":")
     merged: dict[str, Any] = dict(params or {})
+    given: dict[str, str] = {}
     for item in filter(None, (p.strip() for p in rest.split(";"))):
         key, eq, value = item.partition("=")
-        if not eq or not key.strip():
+        key, value = key.strip(), value.strip()
+        if not eq or not key:
             raise PolicyParamError(
                 f"policy {spec!r}: parameter {item!r} must be written key=value "
                 f"(e.g. {name}:chaining=true)"
             )
-        merged[key.strip()] = value.strip()
+        if key in given:
+            raise PolicyParamError(
+                f"policy {spec!r}: parameter {key!r} is given twice "
+                f"({key}={given[key]}, then {key}={value}); give it once"
+            )
+        given[key] = value
+        merged[key] = value
     return PolicySpec(name.strip(), merged)
 
 
@@ -277,11 +325,56 @@ def _coerce(policy: str, key: str, value: Any, default: Any) -> Any:
         ) from None
 
 
-def _build(kind: str, spec: str | PolicySpec) -> Any:
+def _num(x: float) -> str:
+    """``2`` for 2.0, ``0.5`` for 0.5: a bound or value as a user would write it."""
+    return str(int(x)) if float(x).is_integer() else str(x)
+
+
+def _range_text(lo: float | None, hi: float | None) -> str:
+    if lo is not None and hi is not None:
+        return f"be in [{_num(lo)}, {_num(hi)}]"
+    return f"be >= {_num(lo)}" if lo is not None else f"be <= {_num(hi)}"
+
+
+def param_ranges(kind: str, name: str) -> dict[str, Range]:
+    """The ranges of a policy's numeric parameters (``kind``: dispatcher|navigator).
+
+    :data:`PARAM_RANGES`'s entry for ``name``, updated with the class's own
+    ``param_ranges`` attribute if it has one.
+    """
+    ranges = dict(PARAM_RANGES.get(kind, {}).get(name, {}))
+    ranges.update(getattr(_load(kind, name), "param_ranges", None) or {})
+    return ranges
+
+
+def _check_range(kind: str, name: str, key: str, value: Any, given: Any, rng: Range) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return  # a non-number is the constructor's to judge (e.g. a string parameter)
+    lo, hi = rng
+    v = float(value)
+    if v != v or (lo is not None and v < lo) or (hi is not None and v > hi):  # v != v: NaN
+        raise PolicyParamError(
+            f"{kind} {name!r}: {key} must {_range_text(lo, hi)}, got {_fmt(given)}"
+        )
+
+
+def check_policy_params(kind: str, spec: str | PolicySpec) -> dict[str, Any]:
+    """The constructor keyword arguments of ``spec``, converted and checked.
+
+    Checks that every key is a parameter of the policy ("did you mean"), that
+    its value converts to the type of the default, and that a numeric value is
+    in its range (:func:`param_ranges`); nothing is built, so ``whsim validate``
+    can call it.
+
+    Raises:
+        PolicyNotFound: No such policy.
+        PolicyParamError: An unknown key, a repeated key, a value of the wrong
+            type or out of range.
+    """
     if isinstance(spec, str):
         spec = parse_policy_spec(spec)
-    cls = _load(kind, spec.name)
     accepted = policy_params(kind, spec.name)
+    ranges = param_ranges(kind, spec.name)
     kwargs = {}
     for key, value in spec.params.items():
         if key not in accepted:
@@ -291,7 +384,18 @@ def _build(kind: str, spec: str | PolicySpec) -> Any:
                 f"{kind} {spec.name!r} has no parameter {key!r}.{hint} Its parameters: {known}"
             )
         default = accepted[key]
-        kwargs[key] = _coerce(spec.name, key, value, None if default is inspect._empty else default)
+        coerced = _coerce(spec.name, key, value, None if default is inspect._empty else default)
+        if key in ranges:
+            _check_range(kind, spec.name, key, coerced, value, ranges[key])
+        kwargs[key] = coerced
+    return kwargs
+
+
+def _build(kind: str, spec: str | PolicySpec) -> Any:
+    if isinstance(spec, str):
+        spec = parse_policy_spec(spec)
+    cls = _load(kind, spec.name)
+    kwargs = check_policy_params(kind, spec)
     with _extras_needed(kind, spec.name):
         return cls(**kwargs)
 

@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from whsim.errors import ScenarioError, WhsimError
+from whsim.errors import ModelFileError, ScenarioError, WhsimError
 
 if TYPE_CHECKING:
     from whsim.layout import Layout
@@ -151,15 +151,12 @@ def load_arm_policy(path: str | Path) -> tuple[Any, dict[str, Any]]:
         WhsimError: torch is missing. ModelFileError: not an arm model file.
     """
     _need_torch()
-    import torch
-
-    from whsim.errors import ModelFileError
+    from whsim import modelfile
 
     path = Path(path)
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types on corrupt input
-        raise ModelFileError(f"{path}: not a readable torch model file ({exc})") from None
+    # SHA check and a one-line error for anything torch cannot read (a text
+    # file, a truncated or edited archive).
+    data, _ = modelfile.read_torch(path)
     fmt = data.get("format") if isinstance(data, dict) else None
     if fmt == "whsim.reinforce":
         from policies.learning.reinforce import ReinforceAgent
@@ -233,7 +230,11 @@ def build_table(model: str | Path, samples: int) -> HandlingTable:
     p = Path(model)
     if not p.is_file():
         raise ScenarioError(f"pick_station.model: no such file {str(p)!r}")
-    return _cached_table(str(p.resolve()), p.stat().st_mtime, int(samples))
+    try:
+        return _cached_table(str(p.resolve()), p.stat().st_mtime, int(samples))
+    except ModelFileError as exc:
+        # Name the scenario field, in one line: the message already names the file.
+        raise ModelFileError(f"pick_station.model: {exc}") from None
 
 
 def station_cells(scenario: Scenario, layout: Layout) -> np.ndarray:

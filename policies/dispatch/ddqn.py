@@ -45,15 +45,15 @@ whole day; the network runs only at decision points).
 Model files (``torch.load(weights_only=True)``): a dict with ``format``
 (:data:`FORMAT`), ``version`` (:data:`FORMAT_VERSION`), ``features`` (the
 feature schema), ``config``, ``scenario``, ``seed``, ``whsim_version`` and the
-weights. A wrong format, version or feature schema, or a corrupt file, raises
-:class:`~whsim.errors.ModelFileError` naming the path; a model trained on
-another scenario or whsim version only warns.
+weights, with a provenance sidecar ``MODEL.pt.json`` (:mod:`whsim.modelfile`:
+SHA-256, scenario, method, versions). A wrong format, version or feature
+schema, or a corrupt or edited file, raises :class:`~whsim.errors.ModelFileError`
+naming the path; a model trained on another scenario warns once.
 """
 
 from __future__ import annotations
 
 import io
-import warnings
 import weakref
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -61,6 +61,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from whsim import modelfile
 from whsim.errors import ModelFileError
 from whsim.layout import UNREACHABLE
 from whsim.world import NO_ORDER
@@ -205,10 +206,27 @@ class QModel:
         torch.save(data, buf)
         return buf.getvalue()
 
+    def save(self, path: str | Path, extra: dict | None = None, method: str = "ddqn") -> Path:
+        """Write :meth:`to_bytes` to ``path`` and its provenance sidecar ``PATH.json``.
+
+        The sidecar (:func:`whsim.modelfile.write_sidecar`) records the file's
+        SHA-256, ``meta["scenario"]``, ``method`` and the versions.
+        """
+        from whsim.atomic import atomic_write_bytes
+
+        p = Path(path)
+        atomic_write_bytes(p, self.to_bytes(extra))
+        modelfile.write_sidecar(
+            p,
+            scenario=str(self.meta.get("scenario", "")),
+            method=method,
+            seed=self.meta.get("seed"),
+        )
+        return p
+
     @classmethod
     def load(cls, path: str | Path) -> QModel:
         """Read a model file; :class:`ModelFileError` (naming ``path``) if unusable."""
-        import torch
 
         p = Path(path)
         if not p.is_file():
@@ -216,10 +234,7 @@ class QModel:
                 f"{p}: ddqn model file not found; train one with "
                 "`whsim train SCENARIO --method assign --out DIR`"
             )
-        try:
-            data = torch.load(p, map_location="cpu", weights_only=True)
-        except Exception as exc:
-            raise ModelFileError(f"{p}: not a readable ddqn model file ({exc})") from exc
+        data, prov = modelfile.read_torch(p)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else type(data).__name__
             raise ModelFileError(f"{p}: format must be {FORMAT!r}, got {got!r}")
@@ -241,9 +256,13 @@ class QModel:
             if [tuple(w.shape) for w in weights] != shapes:
                 raise ValueError(f"weight shapes {[tuple(w.shape) for w in weights]}")
         except Exception as exc:
-            raise ModelFileError(f"{p}: incompatible ddqn model file: {exc}") from exc
+            raise ModelFileError(
+                f"{p}: incompatible ddqn model file: {modelfile.first_line(exc)}"
+            ) from None
         meta = {k: v for k, v in data.items() if k not in ("weights", "config", "features")}
         meta["path"] = str(p)
+        if prov is not None and prov.scenario:
+            meta["scenario"] = prov.scenario
         return cls(weights, config, meta)
 
 
@@ -359,6 +378,9 @@ class DDQNDispatcher:
     name: ClassVar[str] = "ddqn"
     needs_every_tick: ClassVar[bool] = True
     navigator: ClassVar[str] = "park"
+    param_ranges: ClassVar[dict[str, tuple[float | None, float | None]]] = {
+        "max_decline_age": (0, None)
+    }
 
     def __init__(
         self,
@@ -402,19 +424,10 @@ class DDQNDispatcher:
         meta = self.model.meta
         path = meta.get("path", "model")
         trained_on = meta.get("scenario")
-        if trained_on and context.scenario_name and trained_on != context.scenario_name:
-            warnings.warn(
-                f"{path}: ddqn model trained on scenario {trained_on!r}, running on "
-                f"{context.scenario_name!r}",
-                stacklevel=2,
-            )
-        from whsim import __version__
-
-        if meta.get("whsim_version") and meta["whsim_version"] != __version__:
-            warnings.warn(
-                f"{path}: trained with whsim {meta['whsim_version']}, this is {__version__}",
-                stacklevel=2,
-            )
+        # One warning, not an error: the shipped seed-replica model is how ddqn
+        # runs on scenarios without a model of their own. The whsim version is
+        # in the provenance sidecar; a different one is no reason to warn.
+        modelfile.check_scenario(path, trained_on, context.scenario_name, "ddqn model")
         layout = view.layout
         self._rng = rng
         self._dist = _all_pairs(layout).astype(np.float32)

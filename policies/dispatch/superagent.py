@@ -29,12 +29,13 @@ nothing up this tick. A loaded robot gets no assignment (no chaining).
 
 from __future__ import annotations
 
-import warnings
 import weakref
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from whsim import modelfile
 from whsim.errors import ModelFileError, PolicyParamError
 from whsim.layout import Action
 from whsim.world import NO_ORDER
@@ -196,6 +197,9 @@ class SuperAgentDispatcher:
         from policies.learning.branching import SuperAgent
 
         self.model_path = str(model)
+        # SHA check first: torch reads a zip with flipped bytes without complaint.
+        if Path(model).is_file():
+            modelfile.verify(model)
         self.agent = SuperAgent.load(model, training=False)
         if self.method and self.agent.method != self.method:
             raise ModelFileError(
@@ -227,12 +231,8 @@ class SuperAgentDispatcher:
                 f"scenario has {view.n_robots} robots on {view.layout.n_cells} cells"
             )
         trained_on = schema.get("scenario")
-        if trained_on and context.scenario_name and trained_on != context.scenario_name:
-            warnings.warn(
-                f"{self.model_path or 'model'}: trained on scenario {trained_on!r}, "
-                f"running on {context.scenario_name!r}",
-                stacklevel=2,
-            )
+        if self.model_path:  # an in-memory agent (training) is on its own scenario
+            modelfile.check_scenario(self.model_path, trained_on, context.scenario_name)
         self._weights = self.agent.numpy_policy()
         self._moves = np.zeros(view.n_robots, dtype=np.int64)
         self._buf = np.zeros(obs_shape(view.layout, view.n_robots, self.agent.obs), np.float32)

@@ -54,6 +54,7 @@ from policies.learning.her import flatten_goal_obs
 from policies.learning.logger import TrainLogger
 from policies.learning.replay import Batch, PrioritizedReplayBuffer, ReplayBuffer
 from policies.learning.schedules import Linear
+from whsim import modelfile
 from whsim.errors import ModelFileError
 
 __all__ = [
@@ -522,17 +523,28 @@ class DQNAgent:
         }
 
     # -- persistence --------------------------------------------------------
-    def save(self, path: str | Path, obs_schema: Mapping[str, Any] | None = None) -> None:
-        """Write the agent to ``path`` with ``torch.save``.
+    def save(
+        self,
+        path: str | Path,
+        obs_schema: Mapping[str, Any] | None = None,
+        *,
+        scenario: str = "",
+        method: str = "dqn",
+    ) -> None:
+        """Write the agent to ``path`` with ``torch.save``, and its provenance sidecar.
 
         The file is a plain dict (format, version, config, obs/action schema,
         both state dicts) so :meth:`load` can read it with
         ``torch.load(weights_only=True)``: no code runs from a model file.
+        ``PATH.json`` (:func:`whsim.modelfile.write_sidecar`) records its
+        SHA-256, the scenario, the method and the versions.
 
         Args:
             path: Destination file.
             obs_schema: Optional description of the observation features
                 (e.g. ``{"env": "CartPole-v1"}``), checked by nobody but kept.
+            scenario: Scenario trained on (default: ``obs_schema["scenario"]``).
+            method: Training method, recorded in the sidecar.
         """
         payload = {
             "format": FORMAT,
@@ -545,6 +557,8 @@ class DQNAgent:
             "target": self.target.state_dict(),
         }
         torch.save(payload, Path(path))
+        scenario = scenario or modelfile.scenario_of(dict(obs_schema or {}))
+        modelfile.write_sidecar(path, scenario=scenario, method=method)
 
     @classmethod
     def load(
@@ -568,13 +582,7 @@ class DQNAgent:
         p = Path(path)
         if not p.is_file():
             raise ModelFileError(f"{p}: DQN model file not found; train and save one first")
-        try:
-            data = torch.load(p, map_location="cpu", weights_only=True)
-        except Exception as exc:
-            raise ModelFileError(
-                f"{p}: not a readable DQN model file ({type(exc).__name__}: {exc}); "
-                "re-save it with DQNAgent.save"
-            ) from exc
+        data, _ = modelfile.read_torch(p)
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else type(data).__name__
             raise ModelFileError(f"{p}: format must be {FORMAT!r}, got {got!r}")
@@ -594,8 +602,10 @@ class DQNAgent:
             agent = cls(int(data["obs_dim"]), int(data["n_actions"]), config)
             agent.online.load_state_dict(data["online"])
             agent.target.load_state_dict(data["target"])
-        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-            raise ModelFileError(f"{p}: incompatible DQN model file: {exc}") from exc
+        except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
+            raise ModelFileError(
+                f"{p}: incompatible DQN model file: {modelfile.first_line(exc)}"
+            ) from None
         agent.obs_schema = dict(data.get("obs_schema", {}))
         return agent
 

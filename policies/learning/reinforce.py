@@ -49,6 +49,7 @@ except ImportError as exc:  # pragma: no cover - exercised only without torch
     ) from exc
 
 from policies.learning.logger import TrainLogger
+from whsim import modelfile
 from whsim.errors import ModelFileError
 
 __all__ = [
@@ -516,17 +517,28 @@ class ReinforceAgent:
 
     # -- persistence ----------------------------------------------------------
 
-    def save(self, path: str | Path, schema: dict[str, Any] | None = None) -> Path:
+    def save(
+        self,
+        path: str | Path,
+        schema: dict[str, Any] | None = None,
+        *,
+        scenario: str = "",
+        method: str = "reinforce",
+    ) -> Path:
         """Write the networks, config, schema and format version with ``torch.save``.
 
         The file holds only plain types and tensors, so :meth:`load` reads it
         with ``torch.load(weights_only=True)``. Optimizer and rng states are
         not saved: a loaded agent acts and evaluates; retraining restarts them.
+        ``PATH.json`` (:func:`whsim.modelfile.write_sidecar`) records the
+        file's SHA-256, the scenario, the method and the versions.
 
         Args:
             path: Destination file (conventionally ``.pt``).
             schema: The observation schema the model was trained on; defaults
                 to :attr:`schema`.
+            scenario: Scenario trained on (default: the schema's ``scenario``).
+            method: Training method, recorded in the sidecar.
 
         Returns:
             The path written.
@@ -545,6 +557,8 @@ class ReinforceAgent:
             "value": self.value.state_dict() if self.value is not None else None,
         }
         torch.save(payload, path)
+        scenario = scenario or modelfile.scenario_of(payload["schema"])
+        modelfile.write_sidecar(path, scenario=scenario, method=method)
         return path
 
     @classmethod
@@ -559,10 +573,7 @@ class ReinforceAgent:
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(f"{path}: no such REINFORCE model file; train one and save() it")
-        try:
-            data = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises many types on corrupt input
-            raise ModelFileError(f"{path}: not a readable torch model file ({exc})") from None
+        data, _ = modelfile.read_torch(path)
         fmt = data.get("format") if isinstance(data, dict) else None
         if fmt != FORMAT:
             raise ModelFileError(
@@ -585,7 +596,7 @@ class ReinforceAgent:
             agent.epoch = int(data.get("epoch", 0))
             agent.total_steps = int(data.get("total_steps", 0))
         except (KeyError, TypeError, ValueError, RuntimeError, AttributeError) as exc:
-            msg = f"{path}: corrupt or incompatible REINFORCE model ({exc})"
+            msg = f"{path}: corrupt or incompatible REINFORCE model ({modelfile.first_line(exc)})"
             raise ModelFileError(msg) from None
         return agent
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import sys
-import zipfile
 from collections.abc import Hashable, Iterator
 from pathlib import Path
 from typing import Any, Literal, Protocol, runtime_checkable
@@ -33,6 +32,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 
 from policies.learning.schedules import Schedule, as_schedule, schedule_from_config
+from whsim import modelfile
 from whsim.errors import ModelFileError
 
 __all__ = [
@@ -502,13 +502,28 @@ class QLearner:
             "episodes": self.episodes,
         }
 
-    def save(self, path: str | Path, schema: dict[str, Any] | None = None) -> Path:
+    def save(
+        self,
+        path: str | Path,
+        schema: dict[str, Any] | None = None,
+        *,
+        scenario: str = "",
+        method: str = "tabular-q",
+    ) -> Path:
         """Write the tables, visit counts and config to an ``.npz`` file.
 
         The file holds ``format``, ``version``, ``config`` (JSON) and
         ``schema`` (JSON: the observation / feature schema the states come
         from, or the learner's own :attr:`schema`), and plain arrays; it
         loads with ``allow_pickle=False``. The rng state is not saved.
+        ``PATH.json`` (:func:`whsim.modelfile.write_sidecar`) records the
+        file's SHA-256, the scenario, the method and the versions.
+
+        Args:
+            path: Destination file (``.npz`` is appended if missing).
+            schema: The state schema; defaults to :attr:`schema`.
+            scenario: Scenario trained on (default: the schema's ``scenario``).
+            method: Training method, recorded in the sidecar.
 
         Returns:
             The path written (numpy appends ``.npz`` if missing).
@@ -541,6 +556,8 @@ class QLearner:
             schema=np.array(json.dumps(meta)),
             **arrays,
         )
+        scenario = scenario or modelfile.scenario_of(meta)
+        modelfile.write_sidecar(path, scenario=scenario, method=method)
         return path
 
     @classmethod
@@ -559,11 +576,7 @@ class QLearner:
         path = Path(path)
         if not path.is_file():
             raise ModelFileError(f"{path}: no such Q-table file; train one and save() it first")
-        try:
-            with np.load(path, allow_pickle=False) as npz:
-                data = {k: npz[k] for k in npz.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise ModelFileError(f"{path}: not a readable .npz Q-table file ({exc})") from None
+        data, _ = modelfile.read_npz(path)
         fmt = str(data["format"]) if "format" in data else None
         if fmt != FORMAT:
             raise ModelFileError(
@@ -583,7 +596,9 @@ class QLearner:
         except ModelFileError:
             raise
         except (KeyError, ValueError, TypeError, IndexError) as exc:
-            raise ModelFileError(f"{path}: corrupt or incompatible Q-table file ({exc})") from None
+            raise ModelFileError(
+                f"{path}: corrupt or incompatible Q-table file ({modelfile.first_line(exc)})"
+            ) from None
         return learner
 
     @classmethod

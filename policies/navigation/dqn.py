@@ -33,7 +33,7 @@ from policies.navigation.sensor_q import (
     side_steps,
 )
 from whsim.envs import features
-from whsim.errors import ModelFileError
+from whsim.errors import ModelFileError, PolicyParamError
 from whsim.world import WorldView
 
 __all__ = ["DEFAULT_MODEL", "SCHEMA_KIND", "DQNNavigator", "NumpyQNetwork"]
@@ -106,10 +106,11 @@ class DQNNavigator:
     """
 
     name: ClassVar[str] = "dqn"
+    param_ranges: ClassVar[dict[str, tuple[float | None, float | None]]] = {"epsilon": (0, 1)}
 
     def __init__(self, model: str = "", mask_blocked: bool = True, epsilon: float = 0.0) -> None:
         if not 0.0 <= epsilon <= 1.0:
-            raise ValueError(f"dqn: epsilon must be in [0, 1], got {epsilon}")
+            raise PolicyParamError(f"navigator 'dqn': epsilon must be in [0, 1], got {epsilon}")
         from policies.learning.dqn import DQNAgent  # torch only when this navigator is used
 
         self.path = model_path(model, DEFAULT_MODEL)

@@ -27,7 +27,7 @@ import numpy as np
 from policies.base import PolicyContext
 from policies.learning.tabular import DenseQTable, QLearner, SparseQTable
 from whsim.envs import features
-from whsim.errors import ModelFileError
+from whsim.errors import ModelFileError, PolicyParamError
 from whsim.layout import Action
 from whsim.world import WorldView
 
@@ -174,12 +174,15 @@ class SensorQ:
     """
 
     name: ClassVar[str] = "sensor-q"
+    param_ranges: ClassVar[dict[str, tuple[float | None, float | None]]] = {"epsilon": (0, 1)}
 
     def __init__(
         self, model: str = "", mask_blocked: bool = True, epsilon: float = DEFAULT_EPSILON
     ) -> None:
         if not 0.0 <= epsilon <= 1.0:
-            raise ValueError(f"sensor-q: epsilon must be in [0, 1], got {epsilon}")
+            raise PolicyParamError(
+                f"navigator 'sensor-q': epsilon must be in [0, 1], got {epsilon}"
+            )
         self.path = model_path(model, DEFAULT_MODEL)
         self.mask_blocked = bool(mask_blocked)
         self.epsilon = float(epsilon)
