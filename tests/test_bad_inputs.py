@@ -318,6 +318,12 @@ FIELDS = [
     "orders", "humans", "count", "horizon", "days", "seed", "step_seconds", "dispatch",
     "navigation", "policy", "params", "pick_station", "gridlock_window",
 ]  # fmt: skip
+REAL_PATHS = [
+    "name", "seed", "horizon", "days", "step_seconds", "gridlock_window", "layout.grid",
+    "fleet.robots", "fleet.idle", "fleet.patience", "fleet.start", "fleet.entrance_capacity",
+    "demand.orders_per_hour", "demand.cells_from", "demand.classes", "humans", "dispatch",
+    "navigation",
+]  # fmt: skip
 SCALARS = st.one_of(
     st.none(),
     st.booleans(),
@@ -409,8 +415,16 @@ def test_random_yaml_documents_never_crash(
     base = YAML(typ="safe", pure=True).load(VALID)
     before = dict(worker.counts)
 
+    # Plausible values too, so that some mutants are valid and reach the floor checks.
+    plausible = st.sampled_from([1, 2, 3, 100, 3600, 0.5, "stay", "E.E\n...", [[1, 1], [1, 2]]])
+
+    paths = st.one_of(
+        st.sampled_from([p.split(".") for p in REAL_PATHS]),
+        st.lists(st.sampled_from(FIELDS), max_size=3),
+    )
+
     @FUZZ
-    @given(st.lists(st.sampled_from(FIELDS), max_size=3), VALUES, VALUES)
+    @given(paths, st.one_of(VALUES, plausible), VALUES)
     def run(path: list[str], value: Any, document: Any) -> None:
         worker.check(_dump(_mutate(json.loads(json.dumps(base)), path, value)))
         worker.check(_dump(document))

@@ -63,6 +63,7 @@ import io
 import math
 import re
 import sys
+import warnings
 from collections.abc import Mapping, Sequence
 from importlib import resources
 from pathlib import Path
@@ -84,6 +85,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 from ruamel.yaml import YAML
 from ruamel.yaml.comments import CommentedMap, CommentedSeq, TaggedScalar
+from ruamel.yaml.composer import ReusedAnchorWarning
 from ruamel.yaml.error import YAMLError
 from ruamel.yaml.events import (
     AliasEvent,
@@ -1064,7 +1066,10 @@ def _read_yaml(text: str, source: str) -> tuple[Any, dict[Where, int]]:
     """
     _check_size(text, source)
     try:
-        doc = YAML(typ="rt").load(text)
+        with warnings.catch_warnings():
+            # A redefined anchor is valid YAML; ruamel's warning would only be noise on stderr.
+            warnings.simplefilter("ignore", ReusedAnchorWarning)
+            doc = YAML(typ="rt").load(text)
     except (RecursionError, ValueError) as exc:
         # Python refuses to read integers of more than sys.get_int_max_str_digits().
         digits = sys.get_int_max_str_digits()
