@@ -6,13 +6,25 @@ Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``,
 Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
 ``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
 on stdout). Bad input prints a one- or two-line error and exits 2; Ctrl-C
-keeps the finished days, marks the run ``incomplete`` and exits 130.
+keeps the finished days, marks the run ``incomplete`` and exits 130; SIGTERM
+does the same and exits 143.
+
+Output folders: the default is ``reports/runs/<scenario slug>/<label>``
+(:func:`whsim.report.compare.scenario_slug`), and must resolve under
+``reports/runs``; an ``--out`` is checked before anything is simulated (not a
+file, not under a file, writable). Each folder is held with a lock while a
+command writes it (a second writer exits 2 naming the holder's pid) and is
+replaced by one rename per write (see :mod:`whsim.atomic`), so it is
+consistent after any kill.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
@@ -34,6 +46,9 @@ app = typer.Typer(
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+REPORTS_ROOT = Path("reports") / "runs"
+"""Where ``run`` and ``compare`` write by default (relative to the working folder)."""
 GLOBAL_FLAGS = ("--debug", "--quiet", "--json")
 
 
@@ -128,8 +143,60 @@ def _warn_gridlock(runs, *, labels: bool) -> None:
 
 
 def _check_out_dir(out_dir: Path, force: bool) -> None:
+    """Refuse a non-empty folder without ``force`` (the experiments' check)."""
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every interrupt path keeps the finished days."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _default_target(scenario_name: str, folder: str) -> Path:
+    """``reports/runs/<scenario slug>/<folder>``, refused unless it resolves under the root.
+
+    The slug cannot climb out of the root, but a symlinked folder inside it can.
+    """
+    from whsim.report.compare import scenario_slug
+
+    target = REPORTS_ROOT / scenario_slug(scenario_name) / folder
+    root = REPORTS_ROOT.resolve()
+    try:
+        inside = target.resolve().is_relative_to(root)
+    except (OSError, RuntimeError):  # a symlink loop
+        inside = False
+    if not inside:
+        raise WhsimError(
+            f"the report folder {target} resolves to {target.resolve()}, outside {REPORTS_ROOT}; "
+            "remove the symlink or give --out"
+        )
+    return target
+
+
+@contextlib.contextmanager
+def _output_folder(target: Path, force: bool, *, option: str) -> Iterator[None]:
+    """Check ``target`` before any work and hold its lock while the command writes it."""
+    from whsim.atomic import FolderLock, check_folder_target
+    from whsim.report.render import _prepare_dir
+
+    check_folder_target(target, option=option)
+    try:
+        lock = FolderLock(target)
+        lock.acquire()
+    except OSError as exc:
+        raise WhsimError(
+            f"{option} {target}: cannot lock it ({exc.strerror or exc}); "
+            "choose a folder you can write to"
+        ) from None
+    try:
+        _prepare_dir(target, force)
+        yield
+    finally:
+        lock.release()
 
 
 def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
@@ -202,14 +269,15 @@ def run(
     label = policy_label(d_spec, n_spec, scenario_navigator(scn))
     from whsim.report.compare import run_folder_name
 
-    target = out_dir or Path("reports") / "runs" / scn.name / run_folder_name(label)
-    _check_out_dir(target, force)
-    try:
-        with _progress() as progress:
-            task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
-            result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
-    except KeyboardInterrupt as exc:
-        _interrupted(exc, target)
+    target = out_dir or _default_target(scn.name, run_folder_name(label))
+    option = "--out" if out_dir is not None else "report folder"
+    with _output_folder(target, force, option=option):
+        try:
+            with _progress() as progress:
+                task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
+                result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+        except KeyboardInterrupt as exc:
+            _interrupted(exc, target)
     if OPTS.json:
         out.print_json(data=_run_json(result, target))
     elif not OPTS.quiet:
@@ -286,12 +354,13 @@ def compare(
         raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
     pairs = [(d, n) for d in d_list for n in n_list]
     check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
-    target = out_dir or Path("reports") / "runs" / scn.name / "compare"
-    _check_out_dir(target, force)
-    try:
-        runs = _compare_days(scn, pairs, target, executor, jobs, scheduler)
-    except KeyboardInterrupt as exc:
-        _interrupted(exc, target)
+    target = out_dir or _default_target(scn.name, "compare")
+    option = "--out" if out_dir is not None else "report folder"
+    with _output_folder(target, force, option=option):
+        try:
+            runs = _compare_days(scn, pairs, target, executor, jobs, scheduler)
+        except KeyboardInterrupt as exc:
+            _interrupted(exc, target)
     if OPTS.json:
         out.print_json(data={"out": str(target), "runs": [_run_json(r, target) for r in runs]})
     elif not OPTS.quiet:
@@ -344,12 +413,16 @@ def _compare_days(scn, pairs, target: Path, executor: str, jobs, scheduler) -> l
 
 
 def _interrupted(exc: KeyboardInterrupt, target: Path) -> None:
-    """Ctrl-C: say what was kept and exit 130 (the report was already written).
+    """Ctrl-C or SIGTERM: say what was kept and exit 130 or 143.
 
+    The report was already written (and marked incomplete) when a day had
+    finished; with none finished nothing was written, and the message says so.
     ``exc.result`` is the run of ``run`` or the list of runs of ``compare``.
     """
     if OPTS.debug:
         raise exc
+    how = "terminated" if isinstance(exc, Terminated) else "interrupted"
+    code = EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
     partial = getattr(exc, "result", None)
     if isinstance(partial, list):
         done = sum(len(r.days) for r in partial)
@@ -358,12 +431,12 @@ def _interrupted(exc: KeyboardInterrupt, target: Path) -> None:
     else:
         done = len(partial.days) if partial is not None else 0
         what = f"{done} day(s) of the current run finished and kept"
-    print(
-        f"interrupted: {what} in {target}; the report is marked incomplete",
-        file=sys.stderr,
-        flush=True,
-    )
-    raise typer.Exit(EXIT_INTERRUPTED)
+    if done:
+        message = f"{how}: {what} in {target}; the report is marked incomplete"
+    else:
+        message = f"{how} before the first day finished; nothing was written to {target}"
+    print(message, file=sys.stderr, flush=True)
+    raise typer.Exit(code)
 
 
 @app.command()
@@ -457,6 +530,8 @@ def main(argv: list[str] | None = None) -> None:
     # Typer >= 0.29 carries its own copy of click, with these exception types.
     from typer.exceptions import Abort, Exit, TyperException
 
+    with contextlib.suppress(ValueError):  # not the main thread: leave signals alone
+        signal.signal(signal.SIGTERM, _on_sigterm)
     args = _split_global_flags(list(sys.argv[1:] if argv is None else argv))
     try:
         if "experiment" in args:
@@ -488,9 +563,19 @@ def main(argv: list[str] | None = None) -> None:
         else:
             print(f"error: {exc.format_message()}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    except Abort:
-        print("interrupted", file=sys.stderr, flush=True)
-        sys.exit(EXIT_INTERRUPTED)
+    except (Abort, KeyboardInterrupt) as exc:
+        term = isinstance(exc, Terminated) or isinstance(exc.__cause__, Terminated)
+        print("terminated" if term else "interrupted", file=sys.stderr, flush=True)
+        sys.exit(EXIT_TERMINATED if term else EXIT_INTERRUPTED)
+    except OSError as exc:  # e.g. the disk filled up while writing a report
+        if OPTS.debug:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(
+            f"error: {where}{exc.strerror or exc}; free space or fix permissions and rerun",
+            file=sys.stderr,
+        )
+        sys.exit(EXIT_BAD_INPUT)
 
 
 if __name__ == "__main__":

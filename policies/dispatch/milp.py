@@ -62,6 +62,18 @@ waiting orders on warehouse-10-20); a large backlog is a team
 orienteering problem that CP-SAT may not close for minutes, so give large
 fleets a ``work_limit``.
 
+**Deadline and Ctrl-C.** Every solve has a wall-clock deadline:
+``time_limit``, or :data:`SOLVE_DEADLINE` seconds when it is 0, so no solve
+runs unbounded (a solve that reaches it keeps its best plan, ``FEASIBLE`` in
+the trace, and that run no longer replays exactly). CP-SAT's own SIGINT
+catcher is off (it would end the one solve as if its time were up and swallow
+the Ctrl-C, so a run went on to the next solve): in the main thread the
+solve runs in a helper thread (one per process) while the main thread
+waits, so Ctrl-C (or the CLI's SIGTERM) raises there at once, stops the
+search (``CpSolver.stop_search``) and propagates within milliseconds. The
+helper thread changes nothing in the search, which stays single-threaded
+and deterministic.
+
 **Model size.** At most ``2 * k * robots`` waiting orders enter a model:
 first each robot's ``k`` nearest (by ``a[r, j]``), then the orders nearest
 to any robot or to an entrance, ties to the earlier order. Each robot's first
@@ -92,6 +104,9 @@ replays exactly. Every solve is recorded in the day's ``latency_trace``.
 from __future__ import annotations
 
 import math
+import os
+import queue
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,6 +126,7 @@ from whsim.world import NO_ORDER, WorldView
 __all__ = [
     "NEIGHBOURS",
     "SOLVER",
+    "SOLVE_DEADLINE",
     "TRACE_COLUMNS",
     "Instance",
     "MilpDispatcher",
@@ -124,6 +140,9 @@ __all__ = [
 
 SOLVER = "CP-SAT"
 """The solver's name, as reported in the summary (``solver``)."""
+
+SOLVE_DEADLINE = 120.0
+"""Wall-clock seconds a solve may take when ``time_limit`` is 0 (see the module docstring)."""
 
 NEIGHBOURS = 24
 """Arcs kept per robot (to its first order) and per order (to the next)."""
@@ -347,11 +366,10 @@ def solve_instance(
     solver = cp_model.CpSolver()
     solver.parameters.num_workers = int(threads)
     solver.parameters.random_seed = int(seed)
-    if time_limit > 0:
-        solver.parameters.max_time_in_seconds = float(time_limit)
+    solver.parameters.max_time_in_seconds = float(time_limit if time_limit > 0 else SOLVE_DEADLINE)
     if work_limit > 0:
         solver.parameters.max_deterministic_time = float(work_limit)
-    status = solver.solve(m)
+    status = _solve_interruptibly(solver, m)
     name = solver.status_name(status)
     if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return Solution([[] for _ in range(n_robots)], 0, 0, 0, name, math.nan)
@@ -368,6 +386,65 @@ def solve_instance(
     # Figures from the routes themselves: exact whatever the search proved.
     got_on_time, busy, got_travel = route_figures(inst, routes)
     return Solution(routes, got_on_time, busy, got_travel, name, float(solver.objective_value))
+
+
+def _solve_interruptibly(solver: cp_model.CpSolver, model: cp_model.CpModel) -> Any:
+    """``solver.solve(model)``, stopped at once by Ctrl-C (see the module docstring).
+
+    Raises:
+        KeyboardInterrupt: A signal arrived during the solve (the search is
+            stopped first).
+    """
+    # CP-SAT's catcher would turn Ctrl-C into an early, silent "time limit".
+    solver.parameters.catch_sigint_signal = False
+    if threading.current_thread() is not threading.main_thread():
+        return solver.solve(model)  # signals reach the main thread only
+    done = threading.Event()
+    box: dict[str, Any] = {}
+    _solve_queue().put((solver, model, box, done))
+    try:
+        # Event.wait is interrupted by a signal on POSIX; the timeout keeps the
+        # handler running promptly where lock waits are not interruptible.
+        while not done.wait(0.25):
+            pass
+    except BaseException:
+        solver.stop_search()
+        done.wait()
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box["status"]
+
+
+_SOLVER_THREAD: tuple[int, queue.SimpleQueue] | None = None
+"""(pid, queue) of this process's CP-SAT thread, started at the first solve."""
+
+
+def _solve_queue() -> queue.SimpleQueue:
+    """The queue of the one long-lived CP-SAT thread of this process.
+
+    One thread for the life of the process, not one per solve: a thread that
+    ends runs CP-SAT's thread-local destructors, and an interpreter exiting
+    meanwhile (right after Ctrl-C) aborts in C++.
+    """
+    global _SOLVER_THREAD
+    if _SOLVER_THREAD is None or _SOLVER_THREAD[0] != os.getpid():
+        jobs: queue.SimpleQueue = queue.SimpleQueue()
+        threading.Thread(target=_serve, args=(jobs,), name="whsim-cp-sat", daemon=True).start()
+        _SOLVER_THREAD = (os.getpid(), jobs)
+    return _SOLVER_THREAD[1]
+
+
+def _serve(jobs: queue.SimpleQueue) -> None:
+    while True:
+        solver, model, box, done = jobs.get()
+        try:
+            box["status"] = solver.solve(model)
+        except BaseException as exc:  # re-raised in the caller's thread
+            box["error"] = exc
+        finally:
+            del solver, model
+            done.set()
 
 
 def route_figures(inst: Instance, routes: list[list[int]]) -> tuple[int, int, int]:

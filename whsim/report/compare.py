@@ -21,12 +21,20 @@ warnings (:func:`whsim.report.render.gridlock_warnings`).
 
 Day k of every policy uses seed child k, so the same day number sees the same
 arrivals (common random numbers) and the differences are paired by day.
+
+The whole compare folder, run folders included, is written into one staging
+folder and committed with one rename under the folder's lock (see
+:mod:`whsim.atomic`): a reader never sees run folders of one comparison
+beside the ``compare.md`` of another, and a rewrite leaves no run folder of a
+policy it no longer holds.
 """
 
 from __future__ import annotations
 
+import hashlib
 import html
 import os
+import re
 import shlex
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -34,11 +42,18 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
-from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from whsim.atomic import (
+    FolderLock,
+    atomic_write_bytes,
+    atomic_write_csv,
+    atomic_write_text,
+    staged_folder,
+)
 from whsim.errors import WhsimError
 from whsim.report.plots import compare_bars_png
 from whsim.report.render import (
     _prepare_dir,
+    _write_run_files,
     banner_text,
     gridlock_warnings,
     html_figure,
@@ -46,7 +61,6 @@ from whsim.report.render import (
     html_table,
     markdown_table,
     md_escape,
-    write_run,
 )
 from whsim.report.tables import (
     SEED_FLOAT_FORMAT,
@@ -65,6 +79,7 @@ __all__ = [
     "day_totals_frame",
     "paired_frame",
     "run_folder_name",
+    "scenario_slug",
     "totals_frame",
     "write_compare",
 ]
@@ -94,9 +109,46 @@ _TOTAL_COLUMNS = {
 
 _SAFE_EXTRA = set("._-+,@")
 
+MAX_FOLDER_NAME = 80
+"""Characters of a folder name made from a name or label at most (far below the 255 of
+common file systems, so the report files beside it fit too)."""
+
+_NOT_SLUG = re.compile(r"[^A-Za-z0-9_-]+")
+
+
+def _shorten(name: str, original: str) -> str:
+    """``name`` cut to :data:`MAX_FOLDER_NAME`, ending in a hash of ``original`` if cut."""
+    if len(name) <= MAX_FOLDER_NAME:
+        return name
+    digest = hashlib.sha256(original.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    return f"{name[: MAX_FOLDER_NAME - 9]}-{digest}"
+
+
+def scenario_slug(name: str) -> str:
+    """The folder name of a scenario in ``reports/runs``: a slug of its name.
+
+    ASCII letters, digits, ``-`` and ``_`` only (every other run of
+    characters becomes one ``-``; leading and trailing ``-`` are dropped),
+    at most :data:`MAX_FOLDER_NAME` characters (a cut name ends in a hash of
+    the whole name, so two long names stay apart), never empty (the
+    fallback is ``scenario``). So it is never absolute, never ``..`` and never
+    hidden, whatever the scenario file says.
+
+    Args:
+        name: The scenario's name.
+
+    Returns:
+        The slug; shipped names (``seed-replica``) are their own slug.
+    """
+    slug = _NOT_SLUG.sub("-", str(name)).strip("-")
+    return _shorten(slug, str(name)) if slug else "scenario"
+
 
 def run_folder_name(label: str) -> str:
-    """A file-system-safe folder name for a policy label (see :data:`FOLDER_CHARS`)."""
+    """A file-system-safe folder name for a policy label (see :data:`FOLDER_CHARS`).
+
+    At most :data:`MAX_FOLDER_NAME` characters (see :func:`scenario_slug`).
+    """
     out = []
     for ch in str(label):
         if ch in FOLDER_CHARS:
@@ -108,7 +160,7 @@ def run_folder_name(label: str) -> str:
     name = "".join(out)
     stripped = name.lstrip(".")
     name = "_" * (len(name) - len(stripped)) + stripped
-    return name or "run"
+    return _shorten(name, str(label)) if name else "run"
 
 
 def _unique_folders(runs: Sequence[RunResult]) -> list[str]:
@@ -244,8 +296,9 @@ def write_compare(
         The folder written.
 
     Raises:
-        WhsimError: No runs, a baseline index out of range, or an existing
-            non-empty folder without ``force``.
+        WhsimError: No runs, a baseline index out of range, an existing
+            non-empty folder without ``force`` (or one that holds no report),
+            or another process holds the folder's lock.
     """
     runs = list(runs)
     if not runs:
@@ -255,17 +308,36 @@ def write_compare(
             f"compare: baseline must be a policy index 0..{len(runs) - 1}, got {baseline}"
         )
     out_dir = Path(out_dir)
-    _prepare_dir(out_dir, force)
+    with FolderLock(out_dir):
+        _prepare_dir(out_dir, force)
+        with staged_folder(out_dir) as stage:
+            _write_compare_files(
+                runs, out_dir, stage, command, seeds, baseline, plots, days_planned
+            )
+    return out_dir
+
+
+def _write_compare_files(
+    runs: list[RunResult],
+    final: Path,
+    out_dir: Path,
+    command: Sequence[str] | None,
+    seeds: Mapping[str, Any] | None,
+    baseline: int,
+    plots: bool,
+    days_planned: int | None,
+) -> None:
+    """Write the comparison into the empty staging folder ``out_dir`` (to become ``final``)."""
     folders = _unique_folders(runs)
     for run, folder in zip(runs, folders, strict=True):
-        write_run(
+        _write_run_files(
             run,
             out_dir / folder,
             command=command,
             seeds=seeds,
-            force=force,
             plots=plots,
             days_planned=days_planned,
+            previous=final / folder / "run.json",
         )
 
     totals = totals_frame(runs, folders)
@@ -281,13 +353,10 @@ def write_compare(
     chart = compare_bars_png(runs) if plots else None
     if chart is not None:
         atomic_write_bytes(out_dir / "compare_orders.png", chart)
-    elif (out_dir / "compare_orders.png").is_file():
-        (out_dir / "compare_orders.png").unlink()
 
     ctx = _Context(runs, folders, baseline, totals, paired, chart, command, days_planned)
     atomic_write_text(out_dir / "compare.md", _compare_md(ctx))
     atomic_write_text(out_dir / "compare.html", _compare_html(ctx))
-    return out_dir
 
 
 class _Context:

@@ -31,6 +31,14 @@ A run folder holds (every file written atomically, see :mod:`whsim.atomic`):
     data URIs, every user-provided string escaped). Both open with a warning
     when a day ended in gridlock or its throughput collapsed
     (:func:`gridlock_warnings`).
+
+A folder is consistent after any kill: :func:`write_run` fills a staging
+folder beside the target and commits it with one rename (see
+:mod:`whsim.atomic`), under the folder's lock, so a reader sees the whole
+previous write or the whole new one, never ``summary.csv`` of one day count
+beside ``run.json`` of another. :func:`check_run_folder` is the reader's
+check: the days of ``summary.csv`` and the seed tables are the days
+``run.json`` lists, and every file it lists exists.
 """
 
 from __future__ import annotations
@@ -53,7 +61,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from whsim.atomic import (
+    FolderLock,
+    atomic_write_bytes,
+    atomic_write_csv,
+    atomic_write_text,
+    staged_folder,
+)
 from whsim.errors import WhsimError
 from whsim.metrics import gridlock_window
 from whsim.report import plots as _plots
@@ -67,6 +81,7 @@ __all__ = [
     "HOW_TO_READ",
     "LIBRARIES",
     "banner_text",
+    "check_run_folder",
     "git_sha",
     "gridlock_warnings",
     "html_figure",
@@ -104,8 +119,6 @@ SUMMARY_FORMATS = {
 }
 """Float formats of summary columns in the reports (others use ``%.2f``)."""
 
-_PLOT_FILE = re.compile(r"^(cumulative_orders|per_robot|day_\d+_summary|congestion)\.png$")
-
 MAX_FROZEN_LISTED = 8
 """Frozen robots a gridlock warning names before it says how many more there are."""
 
@@ -125,9 +138,10 @@ def write_run(
 
     Cheap enough to call after every finished day (pass ``plots=False`` to
     skip the figures, and ``force=True`` from the second call on, since the
-    folder then holds the previous call's files). Plot files of an earlier
-    write that this one does not produce are removed, so the folder never
-    shows a stale figure.
+    folder then holds the previous call's files). Each call replaces the
+    whole folder in one commit (staging folder and rename, under the
+    folder's lock), so no file of an earlier write survives (no stale
+    figure) and a kill at any moment leaves the previous write or this one.
 
     Args:
         run: The run to report; ``run.complete`` False marks it interrupted.
@@ -146,10 +160,38 @@ def write_run(
 
     Raises:
         WhsimError: ``out_dir`` exists, is not empty, and ``force`` is False;
-            or it exists and is not a folder.
+            it holds files but no report (``force`` replaces only reports);
+            it exists and is not a folder; or another process holds its lock
+            (:class:`whsim.atomic.FolderBusy`).
     """
     out_dir = Path(out_dir)
-    _prepare_dir(out_dir, force)
+    with FolderLock(out_dir):
+        _prepare_dir(out_dir, force)
+        with staged_folder(out_dir) as stage:
+            _write_run_files(
+                run,
+                stage,
+                command=command,
+                seeds=seeds,
+                plots=plots,
+                days_planned=days_planned,
+                previous=out_dir / "run.json",
+            )
+    return out_dir
+
+
+def _write_run_files(
+    run: RunResult,
+    out_dir: Path,
+    *,
+    command: Sequence[str] | None,
+    seeds: Mapping[str, Any] | None,
+    plots: bool,
+    days_planned: int | None,
+    previous: Path | None,
+) -> None:
+    """Write a run's files into the new, empty folder ``out_dir`` (a staging folder)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
     layout = run.scenario.build_layout()
 
     distance = seed_table(run, "distance")
@@ -169,10 +211,6 @@ def write_run(
     atomic_write_csv(out_dir / "frozen.csv", run.frozen_frame(), index=False)
 
     figures = _draw_figures(run, layout) if plots else []
-    keep = {name for name, _, _ in figures}
-    for path in out_dir.iterdir():
-        if _PLOT_FILE.match(path.name) and path.name not in keep and path.is_file():
-            path.unlink()
     for name, _, png in figures:
         atomic_write_bytes(out_dir / name, png)
 
@@ -183,20 +221,79 @@ def write_run(
     atomic_write_text(out_dir / "report.md", _report_md(*parts))
     atomic_write_text(out_dir / "report.html", _report_html(*parts))
     meta = run_metadata(
-        run, command=command, seeds=seeds, previous=out_dir / "run.json", days_planned=days_planned
+        run, command=command, seeds=seeds, previous=previous, days_planned=days_planned
     )
     meta["files"] = sorted({p.name for p in out_dir.iterdir() if p.is_file()} | {"run.json"})
     atomic_write_text(out_dir / "run.json", _dumps(meta) + "\n")
-    return out_dir
+
+
+REPORT_MARKERS = ("run.json", "compare.md")
+"""Files that mark a folder as a whsim report, which ``force`` may replace whole."""
 
 
 def _prepare_dir(out_dir: Path, force: bool) -> None:
+    """Refuse a target that is a file, or non-empty without ``force``, or not a report.
+
+    A commit replaces the whole folder, so ``force`` only replaces a folder
+    that holds a whsim report: ``--out . --force`` must not delete a project.
+    """
     if out_dir.exists():
         if not out_dir.is_dir():
             raise WhsimError(f"{out_dir} exists and is not a folder; choose another output path")
-        if not force and any(out_dir.iterdir()):
-            raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
-    out_dir.mkdir(parents=True, exist_ok=True)
+        if any(out_dir.iterdir()):
+            if not force:
+                raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
+            if not any((out_dir / m).is_file() for m in REPORT_MARKERS):
+                raise WhsimError(
+                    f"{out_dir} holds files but no whsim report (no run.json or compare.md), "
+                    "and --force replaces the whole folder; choose a new or empty folder"
+                )
+
+
+def check_run_folder(folder: str | os.PathLike[str]) -> list[str]:
+    """The reader's consistency check of a run folder; an empty list means consistent.
+
+    Consistent: ``run.json`` parses; every file it lists exists;
+    ``summary.csv``, ``distance.csv``, ``orders.csv`` and ``robots.csv`` hold
+    exactly the days ``run.json`` lists (``day_numbers``, ``days_finished``).
+
+    Args:
+        folder: A run folder written by :func:`write_run`.
+
+    Returns:
+        One line per problem found.
+    """
+    folder = Path(folder)
+    try:
+        meta = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        return [f"{folder / 'run.json'}: cannot read it ({exc})"]
+    problems = []
+    days = [int(d) for d in meta.get("day_numbers", [])]
+    if meta.get("days_finished") != len(days):
+        problems.append(
+            f"run.json: days_finished={meta.get('days_finished')} but day_numbers={days}"
+        )
+    for name in meta.get("files", []):
+        if not (folder / name).is_file():
+            problems.append(f"{name}: listed in run.json but missing")
+    try:
+        summary = pd.read_csv(folder / "summary.csv")
+        got = [int(d) for d in summary["day"]] if len(summary.columns) else []
+        if got != days:
+            problems.append(f"summary.csv: days {got}, run.json lists {days}")
+        robots = pd.read_csv(folder / "robots.csv")
+        got = sorted({int(d) for d in robots["day"]}) if "day" in robots else []
+        if got != (sorted(days) if len(robots) else []):
+            problems.append(f"robots.csv: days {got}, run.json lists {days}")
+        for name in ("distance.csv", "orders.csv"):
+            rows = [ln.split(",", 1)[0] for ln in (folder / name).read_text().splitlines()[1:]]
+            want = [f"Day {d}" for d in days] + (["Average"] if days else [])
+            if rows != want:
+                problems.append(f"{name}: rows {rows}, run.json lists days {days}")
+    except (OSError, ValueError, KeyError) as exc:
+        problems.append(f"{folder}: a table cannot be read ({exc})")
+    return problems
 
 
 def _draw_figures(run: RunResult, layout: Layout) -> list[tuple[str, str, bytes]]:
