@@ -264,3 +264,18 @@ def test_modelfile_is_floor_zero() -> None:
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_stamp_an_old_file_from_the_command_line(tmp_path: Path) -> None:
+    old = tmp_path / "old.pt"
+    shutil.copy(DDQN, old)
+    r = subprocess.run(
+        [sys.executable, "-m", "whsim.modelfile", str(old), "--scenario", "seed-replica",
+         "--method", "ddqn"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    prov = modelfile.verify(old)
+    assert (prov.scenario, prov.method, prov.extra) == ("seed-replica", "ddqn", {})

@@ -261,7 +261,7 @@ def verify(path: str | Path) -> Provenance | None:
             f"{p}: SHA-256 {got[:12]}... does not match {side.name} ({want[:12]}...): "
             "the file is corrupt or was edited; restore it or retrain"
         )
-    known = {"format", "version", "file", "sha256", "scenario", "method", "versions"}
+    known = {"format", "version", "file", "sha256", "bytes", "scenario", "method", "versions"}
     return Provenance(
         sha256=want,
         scenario=str(data.get("scenario") or ""),
