@@ -5,7 +5,7 @@ a :class:`ScenarioError` (exit 2, ``file:line: field: message``): never a
 traceback, never a hang, never gigabytes of memory.
 
 * ``tests/data/bad/NAME.yaml`` is one mistake (its first line says which) and
-  ``NAME.expected`` the message line it must produce, checked through
+  ``NAME.expected`` the message line it must produce (or its start), checked through
   :func:`load_scenario` and through the CLI in a subprocess.
 * Inputs too large to ship (a file over the size limit, a grid or map over
   the cell limit) are written on the fly.
@@ -64,6 +64,15 @@ def expected(name: str) -> str:
     return (BAD / f"{name}.expected").read_text().strip()
 
 
+def produced(name: str, lines: list[str]) -> bool:
+    """Whether one of ``lines`` starts with the expected message of ``name``.
+
+    A prefix, so that a message ending in a list of shipped maps or policies
+    stays right when one is added.
+    """
+    return any(line.startswith(expected(name)) for line in lines)
+
+
 # ------------------------------------------------------------------- corpus
 def test_corpus_is_large_and_complete() -> None:
     assert len(CASES) >= 60
@@ -81,7 +90,7 @@ def test_corpus_message(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(BAD)
     with pytest.raises(ScenarioError) as info:
         load_scenario(f"{name}.yaml")
-    assert expected(name) in info.value.problems
+    assert produced(name, info.value.problems), info.value.problems
     for line in info.value.problems:
         assert line.startswith(f"{name}.yaml"), line
 
@@ -103,8 +112,8 @@ def test_corpus_through_the_cli() -> None:
     proc = whsim_validate(*(f"{name}.yaml" for name in CASES), cwd=BAD)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    lines = set(proc.stderr.splitlines())
-    missing = [name for name in CASES if expected(name) not in lines]
+    lines = proc.stderr.splitlines()
+    missing = [name for name in CASES if not produced(name, lines)]
     assert not missing
 
 
@@ -112,7 +121,7 @@ def test_corpus_through_the_cli() -> None:
 def test_one_file_through_the_cli(name: str) -> None:
     proc = whsim_validate(f"{name}.yaml", cwd=BAD)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
-    assert expected(name) in proc.stderr.splitlines()
+    assert produced(name, proc.stderr.splitlines())
 
 
 # ------------------------------------------------------------ large inputs
