@@ -201,6 +201,7 @@ def train_superagent(
     from policies.learning.logger import LOG_FIELDS, TrainLogger
     from whsim.atomic import atomic_write_bytes
     from whsim.envs.dispatch import DispatchEnv
+    from whsim.modelfile import write_sidecar
     from whsim.scenario import load_scenario
 
     if s.method not in ("m1", "m2", "m3", "m4", "m5"):
@@ -274,6 +275,7 @@ def train_superagent(
     def save_model() -> None:
         extra = {"settings": _settings_json(s)}
         atomic_write_bytes(out / "model.pt", agent.to_bytes(extra=extra))
+        write_sidecar(out / "model.pt", scenario=scn.name, method=s.method)
 
     every = max(int(s.checkpoint_every), 1)
     next_ckpt = (t // every + 1) * every if s.resume else 0

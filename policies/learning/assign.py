@@ -517,6 +517,7 @@ def train_assign(
 
     from whsim.atomic import atomic_write_bytes, atomic_write_text
     from whsim.engine import DayEngine, simulate_day
+    from whsim.modelfile import write_sidecar
 
     torch.set_num_threads(1)
     out = Path(out)
@@ -574,6 +575,7 @@ def train_assign(
         saved_days = k
         if final:
             atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra))
+            write_sidecar(out / "model.pt", scenario=scenario.name, method="assign")
 
     def validate() -> None:
         nonlocal best
@@ -589,6 +591,7 @@ def train_assign(
             best = diff
             extra = {"history": history, "days": k, "validation": validation}
             atomic_write_bytes(out / "best.pt", trainer.model_bytes(scenario.name, extra))
+            write_sidecar(out / "best.pt", scenario=scenario.name, method="assign")
 
     try:
         if not resume:
@@ -629,6 +632,7 @@ def train_assign(
         # The checkpoint stays at the last day boundary (a half day cannot be
         # resumed exactly); model.pt gets the weights as they are now.
         atomic_write_bytes(out / "model.pt", trainer.model_bytes(scenario.name, extra_now()))
+        write_sidecar(out / "model.pt", scenario=scenario.name, method="assign")
         csv_log.close()
         exc.resume_day = saved_days + 1  # type: ignore[attr-defined]
         raise

@@ -491,6 +491,7 @@ def save_agent(agent: Any, path: Path, cfg: ArmKukaConfig | None = None) -> Path
     import tempfile
 
     from whsim.atomic import atomic_write_bytes
+    from whsim.modelfile import write_sidecar
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -515,7 +516,12 @@ def save_agent(agent: Any, path: Path, cfg: ArmKukaConfig | None = None) -> Path
             if target is not None:
                 agent.target = target
         data = (Path(tmp) / "model.pt").read_bytes()
-    return atomic_write_bytes(path, data)
+    written = atomic_write_bytes(path, data)
+    extra = {"experiment": "arm-kuka"}
+    if cfg is not None:
+        extra["project"] = cfg.project
+    write_sidecar(path, method=type(agent).__name__, **extra)
+    return written
 
 
 def _why(info: dict[str, Any]) -> str:
