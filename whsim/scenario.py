@@ -1050,6 +1050,16 @@ def _param_problems(spec: PolicySpec, field: str, kind: str) -> list[Problem]:
             hint = f"did you mean {match[0]!r}?" if match else f"its parameters: {listed}"
             message = f"{kind} {spec.name!r} has no parameter {key!r}; {hint}"
             problems.append(_at(where, message))
+    if problems:
+        return problems
+    try:  # values: types and ranges (epsilon in [0, 1], ...), at the policy's line
+        from policies.base import check_policy_params, parse_policy_spec
+
+        check_policy_params(kind, parse_policy_spec(spec.policy, spec.params))
+    except ImportError:
+        pass
+    except WhsimError as exc:
+        problems.append(_at((field, "policy"), str(exc)))
     return problems
 
 
