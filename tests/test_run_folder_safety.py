@@ -204,8 +204,23 @@ def test_force_never_replaces_a_folder_that_is_not_a_report(tmp_path: Path) -> N
     from whsim.report.render import _prepare_dir
 
     (tmp_path / "notes.txt").write_text("mine")
-    with pytest.raises(WhsimError, match="no whsim report"):
-        _prepare_dir(tmp_path, force=True)
+    for force in (False, True):
+        with pytest.raises(WhsimError, match="no whsim report"):
+            _prepare_dir(tmp_path, force=force)
+    (tmp_path / "run.json").write_text("{}")
+    _prepare_dir(tmp_path, force=True)
+
+
+def test_a_symlinked_folder_is_written_where_it_points(tmp_path: Path) -> None:
+    real = tmp_path / "real"
+    real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    for tag in ("one", "two"):
+        with FolderLock(link), staged_folder(link) as stage:
+            _fill(stage, tag)
+    assert link.is_symlink() and (link / "a.txt").read_text() == "two"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
 
 
 # --------------------------------------------------------------------- locks
@@ -383,3 +398,30 @@ def test_ctrl_c_stops_a_milp_run_at_once(tmp_path: Path) -> None:
     assert "interrupted" in err and "Traceback" not in err
     if (tmp_path / "m").exists():
         assert check_run_folder(tmp_path / "m") == []
+
+
+@posix_only
+def test_sigterm_to_the_whole_group_of_a_compare(tmp_path: Path) -> None:
+    """A service manager signals every process: the pool's workers leave it to the parent."""
+    proc = subprocess.Popen(
+        [*WHSIM, "compare", "seed-replica", "--policies", "asnas,random", "--horizon", "1500",
+         "--days", "40", "--jobs", "2", "--out", "cmp"],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=_env(),
+        start_new_session=True,
+    )  # fmt: skip
+    wait_for(lock_path(tmp_path / "cmp"), proc)
+    time.sleep(8)  # the workers start and finish some days
+    os.killpg(proc.pid, signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "terminated" in err and "Traceback" not in err
+    if "marked incomplete" in err:
+        for run in (tmp_path / "cmp").iterdir():
+            if run.is_dir():
+                assert check_run_folder(run) == [], run.name
+    else:
+        assert "nothing was written" in err and not (tmp_path / "cmp").exists()

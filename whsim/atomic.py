@@ -58,6 +58,7 @@ __all__ = [
     "check_folder_target",
     "commit_folder",
     "lock_path",
+    "real_folder",
     "recover_folder",
     "staged_folder",
 ]
@@ -237,7 +238,7 @@ def staged_folder(target: str | os.PathLike[str]) -> Iterator[Path]:
     Yields:
         The staging folder, to fill completely.
     """
-    target = Path(target)
+    target = real_folder(target)
     target.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(
         tempfile.mkdtemp(dir=target.parent, prefix=f".{target.name}.staging-{os.getpid()}-")
@@ -340,9 +341,19 @@ class FolderBusy(WhsimError):
     """Another process holds the lock of a report folder."""
 
 
+def real_folder(target: str | os.PathLike[str]) -> Path:
+    """``target``, or the folder it links to when it is a symlink.
+
+    A commit swaps folders by name, so a symlinked report folder is written
+    where the link points (the link stays a link) and locked there.
+    """
+    target = Path(target)
+    return target.resolve() if target.is_symlink() else target
+
+
 def lock_path(target: str | os.PathLike[str]) -> Path:
     """The lock file of the report folder ``target``: ``.NAME.whsim.lock`` beside it."""
-    target = Path(target)
+    target = real_folder(target)
     return target.with_name(f".{target.name}.whsim.lock")
 
 
@@ -361,7 +372,7 @@ class FolderLock:
     """
 
     def __init__(self, target: str | os.PathLike[str]) -> None:
-        self.target = Path(target)
+        self.target = real_folder(target)
         self.path = lock_path(self.target)
         self._key = ""
 

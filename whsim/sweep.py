@@ -225,11 +225,14 @@ _WORKER_SCENARIO: Scenario | None = None
 
 
 def _init_process(scenario: Scenario) -> None:
-    """Process-pool initializer: keep the scenario; leave Ctrl-C to the parent."""
+    """Process-pool initializer: keep the scenario; leave Ctrl-C and SIGTERM to the parent."""
     global _WORKER_SCENARIO
-    # A terminal's Ctrl-C reaches the whole process group; the parent cancels
-    # the work and ends the workers, so they must not die mid-message.
+    # A terminal's Ctrl-C reaches the whole process group, and so does the
+    # SIGTERM of a service manager or `timeout`; the parent cancels the work
+    # and kills the workers, so they must not die first (the parent would see
+    # a broken pool, not an interrupt, and could not keep the finished days).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _WORKER_SCENARIO = scenario
 
 
@@ -268,12 +271,16 @@ def _run_processes(scenario: Scenario, tasks: list[_Task], record, jobs: int) ->
 
 
 def _abort_pool(pool: ProcessPoolExecutor) -> None:
-    """Cancel queued days and end the workers now (a running day cannot be cancelled)."""
+    """Cancel queued days and end the workers now (a running day cannot be cancelled).
+
+    The workers ignore SIGTERM (see :func:`_init_process`) and hold nothing
+    to flush, so they are killed.
+    """
     processes = list(getattr(pool, "_processes", {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         with contextlib.suppress(Exception):
-            proc.terminate()
+            proc.kill()
     for proc in processes:
         with contextlib.suppress(Exception):
             proc.join(timeout=5)

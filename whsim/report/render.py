@@ -241,13 +241,13 @@ def _prepare_dir(out_dir: Path, force: bool) -> None:
         if not out_dir.is_dir():
             raise WhsimError(f"{out_dir} exists and is not a folder; choose another output path")
         if any(out_dir.iterdir()):
-            if not force:
-                raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
             if not any((out_dir / m).is_file() for m in REPORT_MARKERS):
                 raise WhsimError(
                     f"{out_dir} holds files but no whsim report (no run.json or compare.md), "
-                    "and --force replaces the whole folder; choose a new or empty folder"
+                    "and a report replaces the whole folder; choose a new or empty folder"
                 )
+            if not force:
+                raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
 
 
 def check_run_folder(folder: str | os.PathLike[str]) -> list[str]:
