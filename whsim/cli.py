@@ -96,7 +96,8 @@ def _progress() -> Progress:
         MofNCompleteColumn(),
         TimeElapsedColumn(),
         console=err,
-        disable=OPTS.quiet or OPTS.json,
+        # A bar in a log file is noise, and its last refresh leaves a blank line there.
+        disable=OPTS.quiet or OPTS.json or not err.is_terminal,
         transient=True,
     )
 
