@@ -144,7 +144,11 @@ def _warn_gridlock(runs, *, labels: bool) -> None:
 
 
 def _check_out_dir(out_dir: Path, force: bool) -> None:
-    """Refuse a non-empty folder without ``force`` (the experiments' check)."""
+    """The experiments' check: a usable path (as for runs), and a non-empty folder
+    only with ``force``."""
+    from whsim.atomic import check_folder_target
+
+    check_folder_target(out_dir)
     if out_dir.exists() and any(out_dir.iterdir()) and not force:
         raise WhsimError(f"{out_dir} exists; pass --force to overwrite it")
 
