@@ -40,6 +40,13 @@ _DPI = 100
 _BLOCKED = "#d9d9d9"
 
 
+def _mark_entrances(ax, layout: Layout) -> None:
+    """Red squares on the entrances of a floor heatmap."""
+    rc = layout.coords[layout.entrances]
+    ax.scatter(rc[:, 1], rc[:, 0], marker="s", s=36, facecolors="none", edgecolors="red",
+               linewidths=1.5)  # fmt: skip
+
+
 def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=_DPI)
@@ -106,18 +113,9 @@ def day_summary_png(run: RunResult, day: DayResult, layout: Layout | None = None
     fig = Figure(figsize=(ncols * (panel_w + 1.2), nrows * panel_h + 0.6), layout="constrained")
     axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
     cmap = mpl.colormaps["viridis"].with_extremes(bad=_BLOCKED)
-    ent_rc = layout.coords[layout.entrances]
     for ax, (title, values) in zip(axes, panels, strict=False):
         im = ax.imshow(layout.to_grid(values), cmap=cmap, interpolation="nearest", origin="upper")
-        ax.scatter(
-            ent_rc[:, 1],
-            ent_rc[:, 0],
-            marker="s",
-            s=36,
-            facecolors="none",
-            edgecolors="red",
-            linewidths=1.5,
-        )
+        _mark_entrances(ax, layout)
         ax.set_title(title, fontsize="medium")
         ax.set_xticks([])
         ax.set_yticks([])
@@ -162,16 +160,7 @@ def congestion_png(run: RunResult, layout: Layout | None = None) -> bytes:
     ax = fig.subplots()
     cmap = mpl.colormaps["inferno"].with_extremes(bad=_BLOCKED)
     im = ax.imshow(layout.to_grid(total), cmap=cmap, interpolation="nearest", origin="upper")
-    ent_rc = layout.coords[layout.entrances]
-    ax.scatter(
-        ent_rc[:, 1],
-        ent_rc[:, 0],
-        marker="s",
-        s=36,
-        facecolors="none",
-        edgecolors="red",
-        linewidths=1.5,
-    )
+    _mark_entrances(ax, layout)
     frozen = [d.frozen_cells for d in days if len(d.frozen_cells)]
     if frozen:
         rc = np.unique(np.concatenate(frozen), axis=0)
