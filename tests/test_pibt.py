@@ -300,6 +300,16 @@ def test_skipping_quiet_stretches_equals_ticking_every_step(seed: int) -> None:
     assert a.orders.equals(b.orders)
 
 
+def test_a_pibt_scenario_run_on_shortest_path_is_labelled_so() -> None:
+    from whsim.engine import policy_label, resolve_policies, scenario_navigator
+
+    scn = load_scenario("aisles-one-lane")
+    d, n = resolve_policies(scn, None, "shortest-path")
+    assert policy_label(d, n, scenario_navigator(scn)) == "asnas-swap+shortest-path"
+    d, n = resolve_policies(scn, None, None)
+    assert policy_label(d, n, scenario_navigator(scn)) == "asnas-swap"
+
+
 def test_same_seed_same_tables() -> None:
     sc = load_scenario("aisles", horizon=1200, days=1)
     a = simulate(sc, "asnas-swap", navigator="pibt")

@@ -479,7 +479,7 @@ def policy_label(
         implied = getattr(_load_policy("dispatcher", dispatcher.name), "navigator", None)
     except WhsimError:
         implied = None
-    if str(navigator) not in (DEFAULT_NAVIGATOR, default_navigator, implied):
+    if str(navigator) not in (default_navigator, implied):
         label += f"+{navigator}"
     return label
 
