@@ -7,6 +7,10 @@ close to the exact one (``asnas`` the very same), and the same answer for the
 same state whatever the dispatcher saw before. Instances are random states
 on the warehouse-10-20 floor: robots on random cells, a third loaded, orders
 on shelf-adjacent cells.
+
+The pruned path's numba kernels are checked against their own source run as
+plain Python, and the swap rounds against the numpy formulation they replace
+(:func:`swap_nearest_numpy`, commit 93d472f), answer for answer.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from hypothesis.extra.numpy import arrays
 from ruamel.yaml import YAML
 
 from policies.base import make_navigator
+from policies.dispatch import asnas
 from policies.dispatch.asnas import (
     EXACT_MAX_PAIRS,
     Asnas,
@@ -32,8 +37,9 @@ from policies.dispatch.asnas import (
     asnas_columns_at_scale,
     assignment_costs,
     greedy_assign,
-    greedy_assign_nearest,
+    greedy_nearest,
     nearest_columns,
+    nearest_rows,
     swap_nearest,
 )
 from policies.dispatch.hungarian import EXACT_MAX_PAIRS as HUNGARIAN_EXACT_MAX_PAIRS
@@ -161,12 +167,34 @@ costs = st.integers(1, 12).flatmap(
 )
 
 
+def with_twins(cost: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``cost`` with some rows made copies of earlier ones, and each row's twin (or -1)."""
+    rng = np.random.default_rng(seed)
+    cost = cost.copy()
+    twin = np.full(cost.shape[0], -1, dtype=np.int64)
+    for i in range(1, cost.shape[0]):
+        if rng.random() < 0.4:
+            twin[i] = int(rng.integers(0, i))
+            twin[i] = twin[i] if twin[twin[i]] < 0 else twin[twin[i]]  # the first of its kind
+            cost[i] = cost[twin[i]]
+    return cost, twin
+
+
 @settings(max_examples=400, deadline=None)
-@given(costs, st.integers(1, 6))
-def test_greedy_through_candidate_lists_is_greedy(cost, k):
-    # The claim that makes `asnas` identical on both paths, ties included.
-    near, _ = nearest_columns(cost, k)
-    assert greedy_assign_nearest(cost, near).tolist() == greedy_assign(cost).tolist()
+@given(costs, st.integers(0, 6), st.integers(0, 2**32 - 1))
+def test_greedy_through_candidate_lists_is_greedy(cost, k, seed):
+    # The claim that makes `asnas` identical on both paths, ties included;
+    # and the seeds (any columns, repeats and -1 included) and twins (rows
+    # known to equal an earlier one) change nothing.
+    cost, twin = with_twins(cost, seed)
+    want = greedy_assign(cost).tolist()
+    near, near_cost, cols = greedy_nearest(cost, k)
+    assert cols.tolist() == want
+    hints = np.random.default_rng(seed).integers(-1, cost.shape[1], (cost.shape[0], 8))
+    for matrix in (cost, cost.astype(np.int32)):
+        for seeded in (greedy_nearest(matrix, k, hints), greedy_nearest(matrix, k, hints, twin)):
+            assert seeded[2].tolist() == want
+            assert np.array_equal(seeded[0], near) and np.array_equal(seeded[1], near_cost)
 
 
 @settings(max_examples=200, deadline=None)
@@ -178,6 +206,9 @@ def test_nearest_columns_are_a_prefix_of_cost_then_column(cost, k):
         want = [j for _, j in order] + [-1] * (near.shape[1] - len(order))
         assert near[i].tolist() == want
         assert near_cost[i].tolist() == [c for c, _ in order] + [U] * (near.shape[1] - len(order))
+    by_rows, by_rows_cost = nearest_rows(cost, k)
+    by_t, by_t_cost = nearest_columns(cost.T, k)
+    assert np.array_equal(by_rows, by_t) and np.array_equal(by_rows_cost, by_t_cost)
 
 
 @pytest.mark.parametrize("chaining", [False, True])
@@ -216,6 +247,8 @@ def test_order_fields_give_the_exact_costs_tick_by_tick(chaining, recent):
         assert got is not None and got.dtype == want.dtype
         assert np.array_equal(got, want), tick
         assert got.flags.c_contiguous
+        narrow = pool.costs(view, orders, robots, chaining, dtype=np.int32)
+        assert narrow.dtype == np.int32 and np.array_equal(narrow, want), tick
         world.assign(dispatcher.assign(view))
         world.step(navigator.moves(view, world.goals()), tick + 1.0)
         free = demand[view.cell_order[demand] == NO_ORDER]
@@ -244,7 +277,8 @@ def test_order_fields_over_budget_fall_back_to_the_layout():
     layout, demand = warehouse()
     world = random_world(layout, demand, 150, 100, seed=4)
     view = world.view
-    small = OrderFields(layout, max_bytes=4 * layout.n_cells * 50)  # 50 orders at most
+    # uint16 fields on this floor (under 65,535 cells): 50 orders at most.
+    small = OrderFields(layout, max_bytes=2 * layout.n_cells * 50)
     orders = view.waiting_orders()
     assert small.costs(view, orders, np.arange(150), False) is None
     assert small.costs(view, orders[:50], np.arange(150), False) is not None
@@ -255,6 +289,170 @@ def test_order_fields_over_budget_fall_back_to_the_layout():
     tight._fields.max_slots = 50
     tight._last = None
     assert tight.assign(view).tolist() == out.tolist()
+
+
+def split_floor(rows: int, cols: int) -> Layout:
+    """An open floor cut in two by a wall: the far half reaches no entrance."""
+    free = np.ones((rows, cols), dtype=bool)
+    free[rows // 2, :] = False
+    return Layout(free, [(0, 0), (0, cols - 1)], name=f"split {rows}x{cols}")
+
+
+@pytest.mark.parametrize(("rows", "cols"), [(12, 30), (260, 260)])
+@pytest.mark.parametrize("chaining", [False, True])
+def test_order_fields_keep_unreachable_pairs_unreachable(rows, cols, chaining):
+    # 12 x 30 stores uint16 fields (65,535 standing for UNREACHABLE); 260 x
+    # 260, 67,340 cells, is past 16 bits and stores int32. Robots and orders
+    # on both halves, a third of the robots loaded: every barred pair and
+    # every trip through an unreachable entrance reads as assignment_costs.
+    layout = split_floor(rows, cols)
+    cells = np.flatnonzero(~layout.is_entrance)
+    world = random_world(layout, cells, 30, 40, seed=rows)
+    view = world.view
+    pool = OrderFields(layout, recent=8)
+    assert pool._dtype == (np.uint16 if layout.n_cells < 65535 else np.int32)
+    orders = view.waiting_orders()
+    robots = np.arange(view.n_robots)
+    want = assignment_costs(view, orders, chaining)
+    assert (want >= U).any() and (want < U).any()
+    for dtype in (np.int64, np.int32):
+        got = pool.costs(view, orders, robots, chaining, dtype=dtype)
+        assert np.array_equal(got, want)
+    got = pool.costs(view, orders[::2], robots, chaining)  # a pool with holes
+    assert np.array_equal(got, assignment_costs(view, orders[::2], chaining))
+
+
+# --------------------------------------------------------------- the kernels
+def _greedy_pairs_numpy(lo, hi, gain, n_robots):
+    """Disjoint pairs, best first (largest gain, then lowest ids), in passes."""
+    rank = (int(gain.max()) - gain) * (n_robots * n_robots) + lo * n_robots + hi
+    best = np.empty(n_robots, dtype=np.int64)
+    used = np.zeros(n_robots, dtype=bool)
+    partner = np.full(n_robots, -1, dtype=np.int64)
+    while len(rank):
+        best.fill(np.iinfo(np.int64).max)
+        np.minimum.at(best, lo, rank)
+        np.minimum.at(best, hi, rank)
+        mine = (best[lo] == rank) & (best[hi] == rank)
+        partner[lo[mine]] = hi[mine]
+        used[lo[mine]] = True
+        used[hi[mine]] = True
+        rest = ~(used[lo] | used[hi])
+        lo, hi, rank = lo[rest], hi[rest], rank[rest]
+    kept = np.flatnonzero(partner >= 0)
+    return kept, partner[kept]
+
+
+def swap_nearest_numpy(cost, columns, nearest, nearest_cost):
+    """:func:`swap_nearest` as numpy of commit 93d472f wrote it: the reference.
+
+    Rounds over the candidate pairs (each robot and the holders of its
+    nearest orders; each robot without an order and the holder of its best
+    offer), recomputing only the entries an exchange touched.
+    """
+    cost = np.asarray(cost, dtype=np.int64)
+    n_robots, n = cost.shape
+    flat = np.ascontiguousarray(cost).ravel()
+    a = columns.copy()
+    rows = np.arange(n_robots, dtype=np.int64)
+    o = np.repeat(rows, nearest.shape[1])
+    j = nearest.ravel()
+    c_oj = nearest_cost.ravel()
+    listed = j >= 0
+    o, j, c_oj = o[listed], j[listed], c_oj[listed]
+    holder = np.full(n, -1, dtype=np.int64)
+    has = a >= 0
+    holder[a[has]] = rows[has]
+    own = np.where(has, flat[rows * n + np.maximum(a, 0)], 0)
+    gain = np.zeros(len(o), dtype=np.int64)
+    in_pair = np.zeros(n_robots, dtype=bool)
+    held_by_pair = np.zeros(n + 1, dtype=bool)
+    stale = np.arange(len(o))
+    while True:
+        so, sj = o[stale], j[stale]
+        h = holder[sj]
+        ok = (h >= 0) & (h != so)
+        h = np.where(ok, h, 0)
+        a_o = a[so]
+        cross = np.where(a_o >= 0, flat[h * n + np.maximum(a_o, 0)], 0)
+        gain[stale] = np.where(ok, own[so] + own[h] - c_oj[stale] - cross, 0)
+        up = np.flatnonzero(gain > 0)
+        po, ph, g = o[up], holder[j[up]], gain[up]
+        idle = np.flatnonzero(a < 0)
+        if len(idle) and len(idle) < n_robots:
+            held = np.flatnonzero(holder >= 0)
+            offer = own[holder[held]] - cost[idle][:, held]
+            best_j = np.argmax(offer, axis=1)
+            best_g = offer[np.arange(len(idle)), best_j]
+            takes = best_g > 0
+            po = np.concatenate([po, idle[takes]])
+            ph = np.concatenate([ph, holder[held[best_j[takes]]]])
+            g = np.concatenate([g, best_g[takes]])
+        if not len(g):
+            break
+        lo, hi = _greedy_pairs_numpy(np.minimum(po, ph), np.maximum(po, ph), g, n_robots)
+        a[lo], a[hi] = a[hi], a[lo]
+        moved = np.concatenate([lo, hi])
+        in_pair[:] = False
+        in_pair[moved] = True
+        mine_now = a[moved]
+        holder[mine_now[mine_now >= 0]] = moved[mine_now >= 0]
+        own[moved] = np.where(mine_now >= 0, flat[moved * n + np.maximum(mine_now, 0)], 0)
+        held_by_pair[:] = False
+        held_by_pair[mine_now] = True
+        stale = np.flatnonzero(in_pair[o] | held_by_pair[j])
+    return a
+
+
+@settings(max_examples=300, deadline=None)
+@given(costs, st.integers(1, 6), st.integers(0, 2**32 - 1))
+def test_swap_rounds_give_the_numpy_formulation_s_answer(cost, k, seed):
+    cost, twin = with_twins(cost, seed)
+    near, near_cost, greedy = greedy_nearest(cost, k)
+    want = swap_nearest_numpy(cost, greedy, near, near_cost).tolist()
+    assert swap_nearest(cost, greedy, near, near_cost).tolist() == want
+    narrow = cost.astype(np.int32)
+    assert swap_nearest(narrow, greedy, near, near_cost).tolist() == want
+    assert swap_nearest(narrow, greedy, near, near_cost, twin).tolist() == want
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_swap_rounds_give_the_numpy_answer_with_many_robots_without_orders(seed):
+    # More robots than orders: most end greedy without one, and their offers
+    # are kept across several rounds of exchanges (the incremental part).
+    rng = np.random.default_rng(seed)
+    robots, orders = int(rng.integers(80, 300)), int(rng.integers(10, 120))
+    cost = rng.integers(0, 60, (robots, orders))
+    cost[rng.random(cost.shape) < 0.1] = U
+    cost, twin = with_twins(cost, seed)
+    near, near_cost, greedy = greedy_nearest(cost, 16)
+    want = swap_nearest_numpy(cost, greedy, near, near_cost).tolist()
+    assert swap_nearest(cost, greedy, near, near_cost).tolist() == want
+    assert swap_nearest(cost, greedy, near, near_cost, twin).tolist() == want
+
+
+def _plain(kernel):
+    """A kernel's plain-Python source (itself where numba is missing)."""
+    return getattr(kernel, "py_func", kernel)
+
+
+@settings(max_examples=60, deadline=None)
+@given(costs, st.integers(0, 5), st.integers(0, 2**32 - 1))
+def test_compiled_kernels_equal_their_python_source(cost, k, seed):
+    cost, twin = with_twins(cost, seed)
+    r, m = cost.shape
+    k = min(k, m)
+    hints = np.random.default_rng(seed).integers(-1, m, (r, 4))
+    runs = []
+    for top_k, swap in (
+        (asnas._top_k, asnas._swap_rounds),
+        (_plain(asnas._top_k), _plain(asnas._swap_rounds)),
+    ):
+        out = np.full(r, -1, dtype=np.int64)
+        near, near_cost = top_k(cost, k, hints, twin, np.zeros(m, dtype=np.bool_), out)
+        a = swap(cost, out.copy(), near, near_cost, twin)
+        runs.append((near.tolist(), near_cost.tolist(), out.tolist(), a.tolist()))
+    assert runs[0] == runs[1]
 
 
 # -------------------------------------------------------- above the threshold

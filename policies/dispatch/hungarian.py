@@ -38,8 +38,8 @@ from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
 from policies.dispatch.asnas import (
     MatrixDispatcher,
-    greedy_assign_nearest,
-    nearest_columns,
+    greedy_nearest,
+    nearest_rows,
     swap_nearest,
 )
 from whsim.layout import UNREACHABLE
@@ -179,9 +179,8 @@ def sparse_optimal_columns(cost: np.ndarray, k: int = NEIGHBORS) -> np.ndarray:
     """
     n_robots, n = cost.shape
     out = np.full(n_robots, -1, dtype=np.int64)
-    near, near_cost = nearest_columns(cost, k)
-    near_robots, _ = nearest_columns(cost.T, k)
-    start = greedy_assign_nearest(cost, near)
+    near, near_cost, start = greedy_nearest(cost, k)
+    near_robots, _ = nearest_rows(cost, k)
     if n_robots > 1:
         start = swap_nearest(cost, start, near, near_cost)
     by_start = np.flatnonzero(start >= 0)
