@@ -1012,10 +1012,15 @@ class MatrixDispatcher(abc.ABC):
         if self._tick is None:
             return None
         cells, loaded = self._tick[2:]
-        key = 2 * cells + loaded
+        # Only an entrance holds two robots: the others have no twin.
+        shared = np.flatnonzero(self._view.layout.is_entrance[cells])
+        if len(shared) < 2:
+            return None
+        key = 2 * cells[shared] + loaded[shared]
         _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
-        twin = first[inverse]
-        return np.where(twin == np.arange(len(key)), -1, twin)
+        twin = np.full(len(cells), -1, dtype=np.int64)
+        twin[shared] = np.where(first[inverse] == np.arange(len(key)), -1, shared[first[inverse]])
+        return twin
 
     def _seeds(self) -> np.ndarray | None:
         """This tick's columns of each row's last nearest orders still waiting (a
