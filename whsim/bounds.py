@@ -89,7 +89,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from whsim.demand import Arrivals
+from whsim.demand import Arrivals, day_demand, start_cells
 from whsim.layout import UNREACHABLE, Layout
 
 if TYPE_CHECKING:
@@ -209,11 +209,9 @@ def day_bound(scenario: Scenario, day: int) -> int:
 
     Returns:
         :func:`orders_upper_bound` on the day's whole arrival stream
-        (:func:`whsim.engine.day_demand`) with the fleet's start cells
-        (:func:`whsim.engine.start_cells`).
+        (:func:`whsim.demand.day_demand`) with the fleet's start cells
+        (:func:`whsim.demand.start_cells`).
     """
-    from whsim.engine import day_demand, start_cells
-
     _, arrivals = day_demand(scenario, day)
     starts = start_cells(scenario)
     return orders_upper_bound(

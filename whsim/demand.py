@@ -15,10 +15,27 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["Arrivals", "assign_class_cells", "draw_arrivals"]
+if TYPE_CHECKING:
+    from whsim.layout import Layout
+    from whsim.scenario import Scenario
+
+__all__ = [
+    "STREAMS",
+    "Arrivals",
+    "DayStreams",
+    "assign_class_cells",
+    "cells_of",
+    "day_demand",
+    "day_streams",
+    "default_start_cells",
+    "draw_arrivals",
+    "pick_station_stream",
+    "start_cells",
+]
 
 
 @dataclass(frozen=True)
@@ -95,3 +112,99 @@ def draw_arrivals(
                 raise ValueError(f"class {k} receives orders but has no cells")
             cells[mine] = cells_k[rng.integers(0, len(cells_k), size=int(mine.sum()))]
     return Arrivals(times, cells, classes.astype(np.int64))
+
+
+# --- A day's setup: its random streams, its demand and the fleet's start cells.
+# Here, below the engine, so bounds and sweeps use them without running a day.
+
+STREAMS = ("arrivals", "classes", "humans", "dispatcher", "navigator")
+
+
+@dataclass(frozen=True)
+class DayStreams:
+    """The independent random streams of one day (see the module docstring)."""
+
+    arrivals: np.random.Generator
+    classes: np.random.Generator
+    humans: np.random.Generator
+    dispatcher: np.random.Generator
+    navigator: np.random.Generator
+    seed_sequence: np.random.SeedSequence
+
+
+def day_streams(seed: int, day: int) -> DayStreams:
+    """Day ``day``'s streams from the scenario seed (day 0 = run-wide draws)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(day,))
+    gens = [np.random.default_rng(child) for child in ss.spawn(len(STREAMS))]
+    return DayStreams(*gens, seed_sequence=ss)
+
+
+def pick_station_stream(seed: int, day: int) -> np.random.Generator:
+    """Day ``day``'s pick-station stream: child ``len(STREAMS)`` of the day's seed.
+
+    Separate from :func:`day_streams` so the other streams stay as they were.
+    """
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(day, len(STREAMS))))
+
+
+def default_start_cells(layout: Layout, robots: int, entrance_capacity: int | None) -> np.ndarray:
+    """Robots start on the entrances, round-robin, as far as they hold them.
+
+    Robots that do not fit (``entrance_capacity``) start on the free cells
+    nearest an entrance (lowest cell id on ties).
+    """
+    cap = entrance_capacity or robots
+    slots = [int(e) for _ in range(cap) for e in layout.entrances][:robots]
+    if len(slots) < robots:
+        others = np.flatnonzero(~layout.is_entrance)
+        order = np.lexsort((others, layout.entrance_distance[others]))
+        slots += others[order][: robots - len(slots)].tolist()
+    if len(slots) < robots:
+        raise ValueError(f"{robots} robots do not fit on the {layout.n_cells} cells")
+    return np.array(slots, dtype=np.int64)
+
+
+def day_demand(
+    scenario: Scenario, day: int, streams: DayStreams | None = None
+) -> tuple[list[np.ndarray], Arrivals]:
+    """Day ``day``'s class cells and its whole arrival stream.
+
+    The same for every policy (common random numbers): it depends only on
+    the scenario and the day's seed. Bounds and sweeps call this without
+    running the day.
+    """
+    streams = streams or day_streams(scenario.seed, day)
+    layout = scenario.build_layout()
+    explicit = scenario.explicit_class_cells(layout)
+    if explicit is not None:
+        class_cells = explicit
+    else:
+        rng = streams.classes
+        if scenario.demand.reshuffle == "never":
+            rng = day_streams(scenario.seed, 0).classes
+        class_cells = assign_class_cells(
+            scenario.demand_cells(layout), scenario.class_cell_counts(layout), rng
+        )
+    rate = scenario.demand.orders_per_hour * scenario.step_seconds / 3600.0
+    arrivals = draw_arrivals(
+        rate,
+        int(scenario.horizon),
+        [c.orders for c in scenario.demand.classes],
+        class_cells,
+        streams.arrivals,
+    )
+    return class_cells, arrivals
+
+
+def start_cells(scenario: Scenario) -> np.ndarray:
+    """The robots' start cells: ``fleet.start`` or :func:`default_start_cells`."""
+    layout = scenario.build_layout()
+    fleet = scenario.fleet
+    if fleet.start is not None:
+        return cells_of(layout, fleet.start)
+    return default_start_cells(layout, fleet.robots, fleet.entrance_capacity)
+
+
+def cells_of(layout: Layout, pairs: list) -> np.ndarray:
+    """The cell ids of ``[row, col]`` pairs."""
+    return np.array([layout.cell_at(int(r), int(c)) for r, c in pairs], dtype=np.int64)

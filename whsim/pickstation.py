@@ -19,7 +19,7 @@ T actions and a person picks the item, taken as no extra time); the table
 keeps the failure share so reports can show it.
 
 Each order of a day then draws one table entry, uniformly, from the day's
-pick-station stream (:func:`whsim.engine.pick_station_stream`) before the day
+pick-station stream (:func:`whsim.demand.pick_station_stream`) before the day
 starts, so policies compared on one day see the same handling times (common
 random numbers). The ticks are ``ceil(seconds / step_seconds)``.
 
