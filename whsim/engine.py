@@ -102,6 +102,10 @@ class DayEngine:
         skip_idle: Sleep through stretches with nothing to do (identical
             results; False ticks every step, for tests and learning envs).
         arrivals: Replace the day's drawn arrival stream (tests, replays).
+        observer: Called as ``observer(now, world)`` after each change the
+            engine makes to robots or humans: each fleet tick, each human
+            move and the end of each idle stretch (:mod:`whsim.replay`
+            records a day with it). It must not change the world.
 
     Use :meth:`run` for a whole day, or :meth:`run_until` to advance it
     step by step (the Gymnasium envs do), then :meth:`result`.
@@ -116,12 +120,14 @@ class DayEngine:
         *,
         skip_idle: bool = True,
         arrivals: Arrivals | None = None,
+        observer: Callable[[float, World], None] | None = None,
     ) -> None:
         self.scenario = scenario
         self.day = day
         self.dispatcher = dispatcher
         self.navigator = navigator
         self.skip_idle = skip_idle and not getattr(dispatcher, "needs_every_tick", False)
+        self.observer = observer
         self.horizon = int(scenario.horizon)
         self.layout = layout = scenario.build_layout()
         self.streams = streams = day_streams(scenario.seed, day)
@@ -189,6 +195,7 @@ class DayEngine:
         n = len(self.world.view.human_cell)
         for _ in range(self.horizon):
             self.world.move_humans(rng.integers(1, 5, size=n))
+            self._observe()
             if self._wake is not None and not self._wake.triggered and self._nav_busy():
                 self._wake.succeed()  # a human got boxed in while the fleet slept
             yield self.env.timeout(1)
@@ -216,6 +223,7 @@ class DayEngine:
                 self._wake = None
                 resume = min(math.ceil(env.now), horizon)
                 world.skip_idle(resume - t)
+                self._observe()  # blocked streaks end here
                 self._next_tick = resume
                 if resume >= horizon:
                     return
@@ -242,6 +250,11 @@ class DayEngine:
         self.decision_seconds += _time.perf_counter() - start
         world.step(moves, t + 1, waiting=getattr(self.navigator, "waiting", None))
         self.ticks += 1
+        self._observe()
+
+    def _observe(self) -> None:
+        if self.observer is not None:
+            self.observer(self.env.now, self.world)
 
     # ---------------------------------------------------------------- driving
     @property
