@@ -25,12 +25,12 @@ from policies.learning.branching import (  # noqa: E402
     double_dqn_targets,
 )
 from policies.learning.dqn import DQNConfig  # noqa: E402
-from whsim.cli_train import TrainSettings, train_superagent  # noqa: E402
 from whsim.engine import resolve_policies, simulate  # noqa: E402
 from whsim.envs.dispatch import DispatchEnv, reward_terms  # noqa: E402
 from whsim.errors import ModelFileError, WhsimError  # noqa: E402
 from whsim.layout import Action, Layout  # noqa: E402
 from whsim.scenario import load_scenario, parse_scenario  # noqa: E402
+from whsim.training import TrainSettings, train_superagent  # noqa: E402
 from whsim.world import World  # noqa: E402
 
 torch.set_num_threads(1)
@@ -388,7 +388,7 @@ def test_bad_model_files(tmp_path: Path) -> None:
 
 
 def test_loaded_behaviour_table(tiny_trained) -> None:
-    from whsim.cli_train import loaded_behaviour
+    from whsim.training import loaded_behaviour
 
     tmp, result = tiny_trained
     agent = SuperAgent.load(result.out / "model.pt")

@@ -23,9 +23,9 @@ import torch
 
 from policies.learning import assign as assign_mod
 from policies.learning.assign import train_assign
-from whsim.cli_train import TrainSettings, train_superagent
 from whsim.errors import WhsimError
 from whsim.scenario import load_scenario
+from whsim.training import TrainSettings, train_superagent
 
 torch.set_num_threads(1)  # tiny networks: threads only contend (the CLI does the same)
 

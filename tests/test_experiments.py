@@ -223,7 +223,7 @@ def test_interrupted_experiment_says_so(tmp_path, capsys) -> None:
 
     import typer
 
-    from whsim.cli_experiment import _run_experiment
+    from whsim.cli.experiment import _run_experiment
 
     def interrupted(config, progress):
         progress(1, 3, "first run")

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 from rich.console import Console
 
-from whsim import cli
+from whsim.cli import common
 from whsim.demand import Arrivals
 from whsim.engine import DayEngine, simulate
 from whsim.errors import ScenarioError
@@ -180,12 +180,12 @@ def test_banner_names_the_frozen_robots_and_cells(tmp_path: Path) -> None:
 def test_cli_prints_the_warning_on_stderr(capsys: pytest.CaptureFixture[str]) -> None:
     sc = corridor()
     run = one_run(sc, gridlocked_day(sc))
-    cli._warn_gridlock([run], labels=False)
-    cli._warn_gridlock([run], labels=True)
+    common.warn_gridlock([run], labels=False)
+    common.warn_gridlock([run], labels=True)
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("warning: GRIDLOCK on day 1: 2 robots with work")
     assert err[1].startswith("warning: crossing: GRIDLOCK on day 1:")
-    assert cli._run_json(run, Path("x"))["warnings"] == gridlock_warnings(run)
+    assert common.run_json(run, Path("x"))["warnings"] == gridlock_warnings(run)
 
 
 def test_long_lists_are_capped() -> None:

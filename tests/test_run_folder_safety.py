@@ -103,16 +103,16 @@ def test_long_names_are_cut_and_stay_apart() -> None:
 
 
 def test_default_folder_stays_under_the_root(tmp_path: Path, monkeypatch) -> None:
-    from whsim.cli import _default_target
+    from whsim.cli.common import default_target
 
     monkeypatch.chdir(tmp_path)
-    assert _default_target("../../x", "asnas") == Path("reports/runs/x/asnas")
-    assert _default_target("/etc/passwd", "asnas") == Path("reports/runs/etc-passwd/asnas")
+    assert default_target("../../x", "asnas") == Path("reports/runs/x/asnas")
+    assert default_target("/etc/passwd", "asnas") == Path("reports/runs/etc-passwd/asnas")
     (tmp_path / "elsewhere").mkdir()
     (tmp_path / "reports" / "runs").mkdir(parents=True)
     (tmp_path / "reports" / "runs" / "evil").symlink_to(tmp_path / "elsewhere")
     with pytest.raises(WhsimError, match="outside reports/runs"):
-        _default_target("evil", "asnas")
+        default_target("evil", "asnas")
 
 
 def test_out_is_checked(tmp_path: Path) -> None:

@@ -197,7 +197,6 @@ def whsim_main(monkeypatch, tmp_path: Path):
     monkeypatch.chdir(tmp_path)
 
     def run(*args: str) -> int:
-        monkeypatch.setattr(cli, "OPTS", cli._Options())
         try:
             cli.main(list(args))
         except SystemExit as exc:

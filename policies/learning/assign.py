@@ -724,7 +724,7 @@ def _learning_curve(out: Path, history: list[dict], validation: list[dict]) -> N
     import matplotlib.pyplot as plt
 
     from whsim.atomic import atomic_write_bytes
-    from whsim.experiments.base import figure_png
+    from whsim.figures import figure_png
 
     steps = [h["step"] for h in history]
     fig, ax = plt.subplots(figsize=(8, 4))

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import html
-import io
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -36,6 +35,7 @@ from typing import Any
 import pandas as pd
 
 from whsim.atomic import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from whsim.figures import figure_png
 
 __all__ = [
     "Experiment",
@@ -133,16 +133,6 @@ class Experiment:
 def config_dict(config: Any) -> dict[str, Any]:
     """A config dataclass as plain JSON-able data (tuples become lists)."""
     return json.loads(json.dumps(dataclasses.asdict(config), default=list))
-
-
-def figure_png(fig: Any) -> bytes:
-    """Render a matplotlib figure to PNG bytes and close it."""
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
 
 
 def write_experiment(

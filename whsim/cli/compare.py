@@ -1,0 +1,145 @@
+"""``whsim compare``: several policies on the same days (common random numbers)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from whsim.cli.common import (
+    OPTS,
+    DaysOpt,
+    ForceOpt,
+    HorizonOpt,
+    OutOpt,
+    ScenarioArg,
+    SeedOpt,
+    command_line,
+    default_target,
+    interrupted,
+    load,
+    out,
+    output_folder,
+    progress_bar,
+    run_json,
+    seeds_json,
+    warn_gridlock,
+)
+from whsim.errors import WhsimError
+
+ExecutorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--executor",
+        help="Where the days run: serial, process (a local process pool) or dask. "
+        "Default: process, or dask with --scheduler.",
+        metavar="serial|process|dask",
+    ),
+]
+
+
+JobsOpt = Annotated[
+    int | None,
+    typer.Option("--jobs", help="Worker processes (default: the CPU cores).", min=1),
+]
+
+
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="Send the days to the Dask cluster at tcp://HOST:PORT (implies --executor dask).",
+    ),
+]
+
+
+def compare(
+    scenario: ScenarioArg = "default",
+    policies: Annotated[
+        str, typer.Option("--policies", help="Comma-separated dispatcher specs.")
+    ] = "asnas,asnas-swap",
+    navigators: Annotated[
+        str | None, typer.Option("--navigators", help="Comma-separated navigator specs.")
+    ] = None,
+    days: DaysOpt = None,
+    seed: SeedOpt = None,
+    horizon: HorizonOpt = None,
+    out_dir: OutOpt = None,
+    force: ForceOpt = False,
+    executor: ExecutorOpt = None,
+    jobs: JobsOpt = None,
+    scheduler: SchedulerOpt = None,
+) -> None:
+    """Run several policies on the same days (same arrivals) and compare them.
+
+    The (policy, day) runs go to a process pool by default; the tables are the
+    same whatever the executor.
+    """
+    from whsim.report.terminal import print_compare
+    from whsim.sweep import check_pairs
+
+    executor = _executor(executor, scheduler)
+    scn = load(scenario, seed, horizon, days)
+    d_list = [p.strip() for p in policies.split(",") if p.strip()]
+    n_list = [n.strip() for n in navigators.split(",") if n.strip()] if navigators else [None]
+    if not d_list:
+        raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
+    pairs = [(d, n) for d in d_list for n in n_list]
+    check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
+    target = out_dir or default_target(scn.name, "compare")
+    option = "--out" if out_dir is not None else "report folder"
+    with output_folder(target, force, option=option):
+        try:
+            runs = _compare_days(scn, pairs, target, executor, jobs, scheduler)
+        except KeyboardInterrupt as exc:
+            interrupted(exc, target)
+    if OPTS.json:
+        out.print_json(data={"out": str(target), "runs": [run_json(r, target) for r in runs]})
+    elif not OPTS.quiet:
+        print_compare(runs, out, warnings=False)
+        out.print(f"Report: {target / 'compare.md'}")
+    warn_gridlock(runs, labels=True)
+
+
+def _executor(executor: str | None, scheduler: str | None) -> str:
+    """The ``--executor`` to use; ``--scheduler`` implies (and needs) dask."""
+    from whsim.sweep import EXECUTORS
+
+    if executor is not None and executor not in EXECUTORS:
+        raise WhsimError(f"--executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
+    if scheduler is not None:
+        if executor not in (None, "dask"):
+            raise WhsimError(
+                f"--scheduler sends the days to a Dask cluster, so it needs --executor dask, "
+                f"got --executor {executor}; drop --executor or make it dask"
+            )
+        return "dask"
+    return executor or "process"
+
+
+def _compare_days(scn, pairs, target: Path, executor: str, jobs, scheduler) -> list:
+    """Run the sweep with a progress bar; write the comparison, partial on Ctrl-C."""
+    from whsim.report.compare import write_compare
+    from whsim.sweep import run_sweep
+
+    with progress_bar() as progress:
+        task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=len(pairs) * scn.days)
+        try:
+            runs = run_sweep(
+                scn,
+                pairs,
+                executor=executor,
+                jobs=jobs,
+                scheduler=scheduler,
+                on_result=lambda _i, _day: progress.advance(task),
+            )
+        except KeyboardInterrupt as exc:
+            partial = [r for r in getattr(exc, "result", None) or [] if r.days]
+            if partial:
+                write_compare(
+                    partial, target, command=command_line(), seeds=seeds_json(scn), force=True
+                )
+            raise
+    write_compare(runs, target, command=command_line(), seeds=seeds_json(scn), force=True)
+    return runs

@@ -1,0 +1,116 @@
+"""``whsim run``: simulate days of a scenario under one policy and write its report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from whsim.cli.common import (
+    OPTS,
+    DaysOpt,
+    ForceOpt,
+    HorizonOpt,
+    OutOpt,
+    ScenarioArg,
+    SeedOpt,
+    command_line,
+    default_target,
+    interrupted,
+    load,
+    out,
+    output_folder,
+    progress_bar,
+    run_json,
+    seeds_json,
+    warn_gridlock,
+)
+from whsim.errors import WhsimError
+
+
+def run(
+    scenario: ScenarioArg = "default",
+    policy: Annotated[
+        str | None, typer.Option("--policy", help="Dispatcher: NAME or NAME:key=value;...")
+    ] = None,
+    navigator: Annotated[
+        str | None, typer.Option("--navigator", help="Navigator: NAME or NAME:key=value;...")
+    ] = None,
+    days: DaysOpt = None,
+    seed: SeedOpt = None,
+    horizon: HorizonOpt = None,
+    out_dir: OutOpt = None,
+    force: ForceOpt = False,
+    model: Annotated[
+        Path | None,
+        typer.Option("--model", help="Model file of a learned dispatcher (its model= parameter)."),
+    ] = None,
+) -> None:
+    """Simulate days of a scenario under one policy and write its report."""
+    from whsim.engine import policy_label, resolve_policies, scenario_navigator
+    from whsim.report.terminal import print_run
+
+    scn = load(scenario, seed, horizon, days)
+    d_spec, n_spec = resolve_policies(scn, policy, navigator)
+    if model is not None:
+        d_spec = _with_model(d_spec, model)
+    label = policy_label(d_spec, n_spec, scenario_navigator(scn))
+    from whsim.report.compare import run_folder_name
+
+    target = out_dir or default_target(scn.name, run_folder_name(label))
+    option = "--out" if out_dir is not None else "report folder"
+    with output_folder(target, force, option=option):
+        try:
+            with progress_bar() as progress:
+                task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
+                result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+        except KeyboardInterrupt as exc:
+            interrupted(exc, target)
+    if OPTS.json:
+        out.print_json(data=run_json(result, target))
+    elif not OPTS.quiet:
+        print_run(result, out, warnings=False)
+        out.print(f"Report: {target / 'report.md'}")
+    warn_gridlock([result], labels=False)
+
+
+def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
+    """Simulate, writing the run folder after each day; returns the run."""
+    from whsim.engine import simulate
+    from whsim.report.render import write_run
+
+    def after_day(partial) -> None:
+        write_run(
+            partial,
+            out_dir,
+            command=command_line(),
+            seeds=seeds_json(scenario),
+            force=True,
+            plots=False,
+        )
+        progress.advance(task)
+
+    try:
+        run = simulate(scenario, policy, navigator=navigator, on_day=after_day)
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "result", None)
+        if partial is not None and partial.days:
+            write_run(
+                partial, out_dir, command=command_line(), seeds=seeds_json(scenario), force=True
+            )
+        raise
+    write_run(run, out_dir, command=command_line(), seeds=seeds_json(scenario), force=True)
+    return run
+
+
+def _with_model(spec: Any, model: Path) -> Any:
+    """``spec`` with ``model=PATH``; a clear error if its dispatcher takes no model file."""
+    from policies.base import PolicySpec, policy_params
+
+    if "model" not in policy_params("dispatcher", spec.name):
+        raise WhsimError(
+            f"--model: dispatcher {spec.name!r} takes no model file; use a learned one, "
+            "e.g. --policy ddqn or --policy ddqn-m1"
+        )
+    return PolicySpec(spec.name, {**spec.params, "model": str(model)})
