@@ -13,6 +13,7 @@ __all__ = [
     "ModelFileError",
     "PolicyNotFound",
     "PolicyParamError",
+    "ReplayError",
     "ScenarioError",
     "WhsimError",
     "did_you_mean",
@@ -48,6 +49,11 @@ class PolicyParamError(WhsimError, ValueError):
 
 class MissingExtraError(WhsimError):
     """A feature that needs an optional dependency (an extra) that is not installed."""
+
+
+class ReplayError(WhsimError):
+    """A run folder that cannot be replayed: no ``run.json``, a day it does not
+    hold, or tables that the re-simulated day does not reproduce."""
 
 
 class ModelFileError(WhsimError):
