@@ -1,49 +1,129 @@
-"""Benchmark: seconds per simulated day, and robot-steps per second at scale.
+"""Benchmark: seconds per simulated day, beside the bare SimPy floor (issue 14).
 
-Prints (does not assert):
+Prints (does not assert), all measured in this one run:
 
-* seconds per 18-hour seed-replica day with asnas-swap (mean over days),
-* fleet robot-steps per second with 2, 20 and 200 robots on the Moving AI
-  map ``warehouse-10-20-10-2-1`` (asnas-swap + shortest-path, every tick
-  computed: ``skip_idle=False``; demand scaled with the fleet).
+* the **floor**: two bare SimPy processes ticking every one of a day's
+  64,800 steps (what any SimPy day of this horizon costs at least);
+* per scenario (``seed-replica``, asnas-swap; ``seed-replica-congested``):
+  the seconds per 18-hour day spent simulating (``simulate``, mean over the
+  days), the seconds per day spent writing the report (``write_run`` after
+  each day, as the CLI does, and once more with plots at the end; read as
+  ``(report time of N days - of 1 day) / (N - 1)``), and the CLI total
+  ``whsim run SCENARIO --days N --out DIR`` read the same way, so the start-up
+  (imports, numba cache loads) cancels out; each figure also as a multiple of
+  the floor (targets: 3x for seed-replica, 5x for the congested one);
+* optionally (``--scale``) fleet robot-steps per second with 2, 20 and 200
+  robots on the Moving AI map ``warehouse-10-20-10-2-1``.
 
-Run: ``python benchmarks/bench_day.py [--days N] [--steps S]``.
+Timings on a shared machine are noisy: each figure is the best of
+``--repeat`` runs.
+
+Run: ``python benchmarks/bench_day.py [--days N] [--repeat R] [--scale]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
+import simpy
 
-from whsim.engine import simulate_day
+from whsim.engine import simulate, simulate_day
+from whsim.report.render import write_run
 from whsim.scenario import load_scenario
 
+HORIZON = 64_800
+SCENARIOS = ("seed-replica", "seed-replica-congested")
 
-def seed_replica_day(days: int) -> None:
-    scenario = load_scenario("seed-replica")
-    walls, ticks = [], []
-    for day in range(1, days + 1):
+
+def floor(horizon: int = HORIZON) -> float:
+    """Seconds for two bare SimPy processes ticking every step of a day."""
+
+    def ticker(env: simpy.Environment):
+        for _ in range(horizon):
+            yield env.timeout(1)
+
+    env = simpy.Environment()
+    env.process(ticker(env))
+    env.process(ticker(env))
+    start = time.perf_counter()
+    env.run()
+    return time.perf_counter() - start
+
+
+def simulate_and_report(name: str, days: int, out: Path) -> tuple[list[float], float, int]:
+    """Simulate ``days`` days, writing the report after each one as the CLI does.
+
+    Returns:
+        ``(simulate seconds of each day, report seconds in all, ticks of day 1)``.
+    """
+    scenario = load_scenario(name, days=days)
+    report = [0.0]
+    marks = [time.perf_counter()]
+    sim: list[float] = []
+
+    def after_day(partial) -> None:
+        sim.append(time.perf_counter() - marks[0])
         start = time.perf_counter()
-        result = simulate_day(scenario, day, "asnas-swap")
-        walls.append(time.perf_counter() - start)
-        ticks.append(result.ticks)
+        write_run(partial, out, force=True, plots=False)
+        report[0] += time.perf_counter() - start
+        marks[0] = time.perf_counter()
+
+    run = simulate(scenario, on_day=after_day)
+    start = time.perf_counter()
+    write_run(run, out, force=True)
+    report[0] += time.perf_counter() - start
+    return sim, report[0], run.days[0].ticks
+
+
+def cli_seconds(name: str, days: int, out: Path) -> float:
+    """Wall seconds of ``whsim run NAME --days N --out DIR`` in a subprocess."""
+    cmd = [sys.executable, "-m", "whsim.cli", "--quiet", "run", name, "--days", str(days)]
+    cmd += ["--out", str(out), "--force"]
+    start = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - start
+
+
+def per_day(name: str, days: int, repeat: int, fl: float) -> None:
+    """Print one scenario's simulate, report and CLI seconds per day."""
+    sims, reports1, reportsn, cli1, clin = [], [], [], [], []
+    ticks = 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeat):
+            sim, rep1, ticks = simulate_and_report(name, 1, Path(tmp) / f"a{r}")
+            simn, repn, _ = simulate_and_report(name, days, Path(tmp) / f"b{r}")
+            sims.append(float(np.mean(sim + simn)))
+            reports1.append(rep1)
+            reportsn.append(repn)
+            cli1.append(cli_seconds(name, 1, Path(tmp) / f"c{r}"))
+            clin.append(cli_seconds(name, days, Path(tmp) / f"d{r}"))
+    sim_s = min(sims)
+    report_s = (min(reportsn) - min(reports1)) / (days - 1)
+    cli_s = (min(clin) - min(cli1)) / (days - 1)
+    print(f"{name} ({ticks} of {HORIZON} ticks computed on day 1):")
+    print(f"  simulate       {sim_s:7.3f} s/day  ({sim_s / fl:5.1f}x floor)")
+    print(f"  report         {report_s:7.3f} s/day  ({report_s / fl:5.1f}x floor)")
     print(
-        f"seed-replica, asnas-swap: {np.mean(walls):.3f} s per 18-hour day "
-        f"(min {min(walls):.3f}, max {max(walls):.3f}, {days} days; "
-        f"{np.mean(ticks):.0f} of 64800 ticks computed, the rest skipped as idle)"
+        f"  CLI total      {cli_s:7.3f} s/day  ({cli_s / fl:5.1f}x floor; "
+        f"({days}-day run {min(clin):.2f} s - 1-day run {min(cli1):.2f} s) / {days - 1})"
     )
 
 
 def fleet_scale(robots: int, steps: int) -> None:
+    """Print robot-steps per second of a fleet that ticks every step."""
+    from whsim.scenario import parse_scenario
+
     base = load_scenario("warehouse-10-20", horizon=steps)
     data = base.model_dump(mode="json")
     data["fleet"]["robots"] = robots
     data["demand"]["orders_per_hour"] = 120.0 * robots
-    from whsim.scenario import parse_scenario
-
     scenario = parse_scenario(
         _yaml(data), source=f"warehouse-10-20 ({robots} robots)", base_dir=base.base_dir
     )
@@ -71,16 +151,27 @@ def _yaml(data: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--days", type=int, default=5, help="seed-replica days to time")
+    parser.add_argument("--days", type=int, default=3, help="days of the long run (>= 2)")
+    parser.add_argument("--repeat", type=int, default=2, help="runs per figure (best kept)")
+    parser.add_argument("--scenario", action="append", help="scenario(s) to time")
+    parser.add_argument("--scale", action="store_true", help="also time 2/20/200 robots")
     parser.add_argument("--steps", type=int, default=600, help="ticks per fleet-scale run")
     args = parser.parse_args()
+    if args.days < 2:
+        parser.error("--days must be >= 2 (figures are per extra day)")
     print(
         f"machine: {platform.machine()}, {platform.python_implementation()} "
-        f"{platform.python_version()}, numpy {np.__version__}"
+        f"{platform.python_version()}, numpy {np.__version__}, simpy {simpy.__version__}"
     )
-    seed_replica_day(args.days)
-    for robots in (2, 20, 200):
-        fleet_scale(robots, args.steps)
+    # Warm up: imports, numba cache loads, layouts; not part of any figure.
+    simulate_day(load_scenario("seed-replica", horizon=2_000), 1)
+    fl = min(floor() for _ in range(max(3, args.repeat)))
+    print(f"floor: two bare SimPy processes ticking {HORIZON:,} steps: {fl:.3f} s")
+    for name in args.scenario or SCENARIOS:
+        per_day(name, args.days, args.repeat, fl)
+    if args.scale:
+        for robots in (2, 20, 200):
+            fleet_scale(robots, args.steps)
 
 
 if __name__ == "__main__":

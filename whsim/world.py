@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from whsim import world_kernel as _k
 from whsim.layout import Action, Cell, Layout
 
 __all__ = ["NO_ORDER", "OrderStatus", "StepOutcome", "World", "WorldView"]
@@ -44,6 +45,7 @@ NO_ORDER = -1
 """Marker for "no order" in robot and cell arrays."""
 
 _STAY = int(Action.STAY)
+_NO_FLAGS = np.zeros(0, dtype=bool)  # "no waiting flags" for the compiled tick
 _SWAP_MATRIX_MAX = 64  # fleets up to this size test head-on swaps with an r x r matrix
 
 
@@ -96,6 +98,10 @@ class World:
         station_cells: Entrances with a pick station (:mod:`whsim.pickstation`): a
             loaded robot reaching one dwells there for its order's handling ticks
             (``add_order(..., handling=)``) before the order is fulfilled. None: none.
+        compiled: Run :meth:`step` and :meth:`goals` as the compiled loops of
+            :mod:`whsim.world_kernel` (the default where numba is installed);
+            False runs the numpy reference, which gives the same results
+            (tested), a few times slower on small fleets.
 
     The world does not keep time; the driver passes the time stamp of each
     event (``add_order(..., time)``, ``step(..., time)``).
@@ -111,6 +117,7 @@ class World:
         human_cells: np.ndarray | list[int] | None = None,
         expected_orders: int = 1024,
         station_cells: np.ndarray | list[int] | None = None,
+        compiled: bool | None = None,
     ) -> None:
         self.layout = layout
         n = layout.n_cells
@@ -136,10 +143,17 @@ class World:
             )
 
         r = self.n_robots
-        self._robot_cell = start.copy()
-        self._robot_load = np.full(r, NO_ORDER, dtype=np.int64)
-        self._robot_order = np.full(r, NO_ORDER, dtype=np.int64)
-        self._blocked_streak = np.zeros(r, dtype=np.int64)
+        self.compiled = _k.COMPILED if compiled is None else bool(compiled) and _k.COMPILED
+        # The per-robot integer state is one block, each field a row view, so
+        # the compiled tick takes it as one argument (see whsim.world_kernel).
+        self._robots = block = np.zeros((_k.N_ROWS, r), dtype=np.int64)
+        self._robot_cell = block[_k.CELL]
+        self._robot_cell[:] = start
+        self._robot_load = block[_k.LOAD]
+        self._robot_order = block[_k.ORDER]
+        self._robot_load[:] = NO_ORDER
+        self._robot_order[:] = NO_ORDER
+        self._blocked_streak = block[_k.STREAK]
         self._occupancy = occupancy.astype(np.int64)
 
         humans = np.asarray([] if human_cells is None else human_cells, dtype=np.int64)
@@ -173,19 +187,19 @@ class World:
                 raise ValueError("pick-station cells must be entrances")
             self._is_station[st] = True
         self._has_station = bool(self._is_station.any())
-        self._dwell_left = np.zeros(len(start), dtype=np.int64)
+        self._dwell_left = block[_k.DWELL_LEFT]
 
         # Per-robot counters for the day.
-        self.distance = np.zeros(r, dtype=np.int64)
-        self.fulfilled = np.zeros(r, dtype=np.int64)
-        self.pickups = np.zeros(r, dtype=np.int64)
-        self.idle_steps = np.zeros(r, dtype=np.int64)
-        self.blocked_steps = np.zeros(r, dtype=np.int64)
-        self.stalls = np.zeros(r, dtype=np.int64)
-        self.dwell_steps = np.zeros(r, dtype=np.int64)
+        self.distance = block[_k.DISTANCE]
+        self.fulfilled = block[_k.FULFILLED]
+        self.pickups = block[_k.PICKUPS]
+        self.idle_steps = block[_k.IDLE]
+        self.blocked_steps = block[_k.BLOCKED]
+        self.stalls = block[_k.STALLS]
+        self.dwell_steps = block[_k.DWELL]
         # Time stamp of each robot's last move (0: not moved yet): gridlock
         # detection reads which working robots stood still at the end of the day.
-        self.last_moved = np.zeros(r, dtype=np.int64)
+        self.last_moved = block[_k.LAST_MOVED]
         self.blocked_by_cell = np.zeros(n, dtype=np.int64)  # congestion heatmap
         self.visits = np.zeros((r, n), dtype=np.int64)
         self._visits_flat = self.visits.reshape(-1)  # a view: robot i's row starts at i * n
@@ -199,6 +213,7 @@ class World:
         self._no_robot.flags.writeable = False
         # A human_at lookup with index -1 (a move off the grid) reads False.
         self._human_at = np.concatenate([self._human_at, [False]])
+        self._count = np.zeros(n, dtype=np.int64)  # the kernels' per-cell scratch, kept zero
         self._view = WorldView(self)
 
     # ---------------------------------------------------------------- views
@@ -317,6 +332,17 @@ class World:
         first, as many as needed), whatever the idle mode, so an idle robot
         never blocks a delivery.
         """
+        if not self.compiled:
+            return self._goals_arrays(idle_return)
+        goal = np.empty(self.n_robots, dtype=np.int64)
+        layout = self.layout
+        _k.goals_kernel(self._robots, idle_return, self._order_cell, layout.nearest_entrance,
+                        layout.is_entrance, layout.neighbors, self._occupancy,
+                        self._cell_capacity, self._human_at, self._count, goal)  # fmt: skip
+        return goal
+
+    def _goals_arrays(self, idle_return: bool) -> np.ndarray:
+        """:meth:`goals` in numpy: the reference the compiled loop is tested against."""
         layout = self.layout
         cell = self._robot_cell
         goal = cell.copy()
@@ -395,6 +421,31 @@ class World:
                 stalls and the congestion map mean the same for every navigator.
         """
         moves = np.asarray(moves, dtype=np.int64)
+        r = self.n_robots
+        if self.compiled and moves.shape == (r,):
+            flags = _NO_FLAGS if waiting is None else np.asarray(waiting, dtype=bool)
+            out = np.empty((5, r), dtype=bool)
+            picked = _k.step_kernel(
+                self._robots, moves, flags, float(time), self.patience, self._has_station,
+                self._n_humans, self.layout.neighbors, self.layout.is_entrance,
+                self._is_station, self._human_at, self._occupancy, self._cell_capacity,
+                self._cell_order, self.blocked_by_cell, self.visits, self._count,
+                self._order_cell, self._order_status, self._order_pickup,
+                self._order_dropoff, self._order_robot, self._order_handling, out,
+            )  # fmt: skip
+            if picked >= 0:  # else a move was no action: nothing changed
+                self._n_waiting -= picked
+                return StepOutcome(out[0], out[1], out[2], out[3], out[4])
+        return self._step_arrays(moves, time, waiting)
+
+    def _step_arrays(
+        self, moves: np.ndarray, time: float, waiting: np.ndarray | None
+    ) -> StepOutcome:
+        """:meth:`step` in numpy: the reference the compiled loop is tested against.
+
+        Also the path of moves the kernel refuses (not one action per robot),
+        so they fail or index exactly as before.
+        """
         if self._has_station:
             dwelling = self._dwell_left > 0
             if np.count_nonzero(dwelling):
