@@ -516,8 +516,9 @@ def write_replay(
         ReplayError: No run.json, a day the folder does not hold, or tables
             that differ from the re-simulated day's (the folder was written
             by another version of whsim, or edited).
+        whsim.atomic.FolderBusy: Another process is writing the folder.
     """
-    from whsim.atomic import atomic_write_text
+    from whsim.atomic import FolderLock, atomic_write_text
     from whsim.metrics import RunResult
 
     folder = Path(folder)
@@ -543,7 +544,11 @@ def write_replay(
         )
     recording.meta["label"] = meta.get("label")
     target = Path(out) if out is not None else folder / _page_name(day)
-    atomic_write_text(target, render_html(recording))
+    page = render_html(recording)
+    # Under the folder's lock: a `whsim run` rewriting the folder replaces it
+    # whole, which would drop a page written into it meanwhile.
+    with FolderLock(folder):
+        atomic_write_text(target, page)
     return target, recording
 
 

@@ -1,7 +1,7 @@
 """The ``whsim`` command line (Typer).
 
 Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``,
-``experiment NAME`` and ``train``: one module each in this package, the
+``experiment NAME``, ``train`` and ``replay``: one module each in this package, the
 shared options and helpers in :mod:`whsim.cli.common`.
 Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
 ``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
@@ -39,6 +39,7 @@ from whsim.cli.common import (
 from whsim.cli.compare import compare
 from whsim.cli.experiment import experiment_app
 from whsim.cli.info import list_policies, schema, validate
+from whsim.cli.replay import replay
 from whsim.cli.run import run
 from whsim.cli.train import train
 from whsim.errors import WhsimError
@@ -59,6 +60,7 @@ app.command()(validate)
 app.command()(schema)
 app.command("policies")(list_policies)
 app.command("train")(train)
+app.command()(replay)
 app.add_typer(experiment_app, name="experiment")
 
 

@@ -46,6 +46,10 @@ def run(
         Path | None,
         typer.Option("--model", help="Model file of a learned dispatcher (its model= parameter)."),
     ] = None,
+    replay: Annotated[
+        bool,
+        typer.Option("--replay", help="Also write replay.html, day 1 animated (`whsim replay`)."),
+    ] = False,
 ) -> None:
     """Simulate days of a scenario under one policy and write its report."""
     from whsim.engine import policy_label, resolve_policies, scenario_navigator
@@ -67,11 +71,21 @@ def run(
                 result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
         except KeyboardInterrupt as exc:
             interrupted(exc, target)
+        page = None
+        if replay:  # re-simulates day 1 and checks it against the tables just written
+            from whsim.replay import write_replay
+
+            page, _ = write_replay(target, 1)
     if OPTS.json:
-        out.print_json(data=run_json(result, target))
+        data = run_json(result, target)
+        if page is not None:
+            data["replay"] = str(page)
+        out.print_json(data=data)
     elif not OPTS.quiet:
         print_run(result, out, warnings=False)
         out.print(f"Report: {target / 'report.md'}")
+        if page is not None:
+            out.print(f"Replay: {page}")
     warn_gridlock([result], labels=False)
 
 
