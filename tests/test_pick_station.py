@@ -107,8 +107,7 @@ def _scenario(model: Path, extra: str = "") -> object:
 
 def _recompute(path: Path, samples: int) -> list[int]:
     """The table's actions, rolled out here independently of whsim.pickstation."""
-    from whsim.envs.arm import ArmEnv
-    from whsim.experiments.arm_kuka import greedy_rollout, sampler
+    from whsim.envs.arm import ArmEnv, greedy_rollout, sampler
     from whsim.pickstation import FAIL_ACTIONS, TABLE_SEED, load_arm_policy
 
     agent, info = load_arm_policy(path)

@@ -197,8 +197,7 @@ def _cached_table(path: str, mtime: float, samples: int) -> HandlingTable:
 
 
 def _rollouts(path: str, samples: int) -> HandlingTable:
-    from whsim.envs.arm import ArmEnv
-    from whsim.experiments.arm_kuka import greedy_rollout, sampler
+    from whsim.envs.arm import ArmEnv, greedy_rollout, sampler
 
     agent, info = load_arm_policy(path)
     if info["algo"] == "reinforce":

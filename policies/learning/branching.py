@@ -59,6 +59,7 @@ from policies.learning.dqn import DQNConfig, train_round
 from policies.learning.replay import Batch, ReplayBuffer
 from policies.learning.schedules import Linear
 from whsim.errors import ModelFileError
+from whsim.layout import Action
 
 __all__ = [
     "FORMAT",
@@ -278,9 +279,9 @@ class SuperAgent:
         a = self.greedy(obs) if weights is None else self.greedy_numpy(obs, weights)
         n = int(self.obs_schema.get("n_robots", len(a)))
         if len(self.heads) == 1 and n > 1:
-            from policies.dispatch.superagent import decode_joint
-
-            return decode_joint(int(a[0]), n)
+            # The joint index, robot 0 the most significant digit (as
+            # policies.dispatch.superagent.encode_joint writes it): C order.
+            return np.array(np.unravel_index(int(a[0]), (len(Action),) * n), dtype=np.int64)
         return a
 
     def epsilon_schedule(self, total_steps: int) -> Linear:

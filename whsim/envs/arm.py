@@ -65,9 +65,11 @@ __all__ = [
     "action_increments",
     "action_index",
     "action_table",
+    "greedy_rollout",
     "kuka_chain",
     "load_kuka_yaml",
     "planar_chain",
+    "sampler",
     "segment_point_distance",
 ]
 
@@ -530,3 +532,29 @@ class ArmEnv(gym.Env[np.ndarray, int]):
             "effector": p_next.copy(),
         }
         return self._obs(), float(reward), terminated, truncated, info
+
+
+# ------------------------------------------------------------ rollouts
+# Here, beside the env, because the pick station (core) and the arm lab both
+# roll a trained arm policy out.
+def greedy_rollout(env: Any, policy: Any, options: dict[str, Any] | None = None, seed: int = 0):
+    """One greedy episode; returns ``(success, steps, effector path (k, 3), final info)``."""
+    obs, info = env.reset(seed=seed, options=options)
+    path = [info["effector"]]
+    steps = 0
+    while True:
+        obs, _, term, trunc, info = env.step(policy(obs))
+        steps += 1
+        path.append(info["effector"])
+        if term or trunc:
+            return bool(info["is_success"]), steps, np.array(path), info
+
+
+def sampler(agent: Any, rng: np.random.Generator) -> Any:
+    """``obs -> a ~ pi(.|obs)`` of a REINFORCE agent, drawing from ``rng`` (not the agent's)."""
+
+    def act(obs: Any) -> int:
+        p = agent.action_distribution(obs)
+        return int(min(np.searchsorted(np.cumsum(p), rng.random() * p.sum()), len(p) - 1))
+
+    return act

@@ -60,6 +60,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from whsim.envs.arm import greedy_rollout, sampler
 from whsim.experiments.base import Experiment, ExperimentReport, Progress, Section
 from whsim.experiments.navlab import option, rolling
 
@@ -67,7 +68,6 @@ __all__ = [
     "EXPERIMENT",
     "ArmKukaConfig",
     "converged",
-    "greedy_rollout",
     "run",
     "train_dqn",
     "train_reinforce",
@@ -178,19 +178,6 @@ class ArmKukaConfig:
     )
 
 
-def greedy_rollout(env: Any, policy: Any, options: dict[str, Any] | None = None, seed: int = 0):
-    """One greedy episode; returns ``(success, steps, effector path (k, 3), final info)``."""
-    obs, info = env.reset(seed=seed, options=options)
-    path = [info["effector"]]
-    steps = 0
-    while True:
-        obs, _, term, trunc, info = env.step(policy(obs))
-        steps += 1
-        path.append(info["effector"])
-        if term or trunc:
-            return bool(info["is_success"]), steps, np.array(path), info
-
-
 def _eval_set(project: int, n: int, seed: int) -> list[dict[str, Any] | None]:
     if project == 3:
         return [None]
@@ -206,16 +193,6 @@ def _eval_set(project: int, n: int, seed: int) -> list[dict[str, Any] | None]:
 
 def _evaluate(env: Any, policy: Any, configs: list[dict[str, Any] | None]) -> float:
     return float(np.mean([greedy_rollout(env, policy, c)[0] for c in configs]))
-
-
-def sampler(agent: Any, rng: np.random.Generator) -> Any:
-    """``obs -> a ~ pi(.|obs)`` of a REINFORCE agent, drawing from ``rng`` (not the agent's)."""
-
-    def act(obs: Any) -> int:
-        p = agent.action_distribution(obs)
-        return int(min(np.searchsorted(np.cumsum(p), rng.random() * p.sum()), len(p) - 1))
-
-    return act
 
 
 def _evaluate_sampled(
