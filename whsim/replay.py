@@ -123,6 +123,7 @@ class DeltaStream:
         self._last_step = 0  # the step of the last observation
         self._last = self.initial.copy()  # the values from that step on
         self._before = self.initial.copy()  # the values before that step
+        self._flat: tuple[np.ndarray, ...] | None = None  # arrays(), kept until a change
 
     def observe(self, step: int, current: np.ndarray) -> None:
         """Record ``current`` as the values from ``step`` on (steps never go back).
@@ -139,6 +140,7 @@ class DeltaStream:
         else:
             self._before = self._last
             self._last_step = step
+        self._flat = None
         changed = np.flatnonzero(current != self._before)
         if len(changed):
             self.steps.append(step)
@@ -149,13 +151,15 @@ class DeltaStream:
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(steps, offsets, ids, values)`` as flat int64 arrays."""
-        empty = np.empty(0, dtype=np.int64)
-        return (
-            np.asarray(self.steps, dtype=np.int64),
-            np.asarray(self.offsets, dtype=np.int64),
-            np.concatenate(self.ids) if self.ids else empty,
-            np.concatenate(self.values) if self.values else empty,
-        )
+        if self._flat is None or len(self._flat[0]) != len(self.steps):
+            empty = np.empty(0, dtype=np.int64)
+            self._flat = (
+                np.asarray(self.steps, dtype=np.int64),
+                np.asarray(self.offsets, dtype=np.int64),
+                np.concatenate(self.ids) if self.ids else empty,
+                np.concatenate(self.values) if self.values else empty,
+            )
+        return self._flat
 
     def at(self, step: int) -> np.ndarray:
         """The values at ``step`` (the reference decoder the page's script mirrors)."""
@@ -288,6 +292,7 @@ class DayRecording:
             stream.offsets = offsets.tolist()
             stream.ids = [ids[offsets[g] : offsets[g + 1]] for g in range(len(steps))]
             stream.values = [values[offsets[g] : offsets[g + 1]] for g in range(len(steps))]
+            stream._flat = (steps, offsets, ids, values)
             streams[name] = stream
         orders = {k: _unpack(v) for k, v in data["orders"].items()}
         return cls(data["meta"], streams["cells"], streams["codes"], streams["humans"], orders)
