@@ -20,6 +20,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from policies.base import PolicyContext
+from policies.dispatch.asnas import Asnas, AsnasSwap, MatrixDispatcher
+from policies.navigation.shortest_path import ShortestPath
 from whsim import world_kernel
 from whsim.engine import simulate_day
 from whsim.layout import Layout
@@ -165,6 +168,60 @@ def test_world_falls_back_to_numpy_without_numba(monkeypatch) -> None:
     assert w.order_table()["status"].tolist() == [OrderStatus.CARRIED]
 
 
+# ------------------------------------------------------ the policies' fast paths
+def random_states(seed: int, ticks: int = 40):
+    """A random world after each of ``ticks`` random ticks (orders, assignments, moves)."""
+    rng = np.random.default_rng(seed)
+    w, _ = pair_of_worlds(rng, robots=int(rng.integers(1, 9)) if seed % 2 else None)
+    for t in range(ticks):
+        for _ in range(int(rng.poisson(1.0))):
+            w.add_order(int(rng.integers(w.layout.n_cells)), 0, t)
+        w.assign(random_assignment(w, rng))
+        yield w, rng
+        goals = w.goals(bool(t % 2))
+        toward = w.layout.next_action(goals, w.view.robot_cell)
+        moves = np.where(rng.random(w.n_robots) < 0.8, toward, rng.integers(0, 5, w.n_robots))
+        w.step(moves, t + 1.0)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(30))
+def test_asnas_compiled_exact_path_equals_the_array_path(seed: int) -> None:
+    dispatchers = [cls(chaining=c) for cls in (Asnas, AsnasSwap) for c in (False, True)]
+    for w, _ in random_states(seed):
+        for d in dispatchers:
+            got = d.assign(w.view)
+            want = MatrixDispatcher.assign(d, w.view)
+            assert got.dtype == want.dtype and np.array_equal(got, want), d
+
+
+@needs_numba
+def test_asnas_compiled_path_leaves_the_pruned_path_past_its_limit() -> None:
+    for w, _ in random_states(3):
+        d = AsnasSwap()
+        d.exact_max_pairs = 0  # every instance with an order takes the pruned path
+        assert np.array_equal(d.assign(w.view), MatrixDispatcher.assign(d, w.view))
+
+
+@needs_numba
+@pytest.mark.parametrize("seed", range(30))
+@pytest.mark.parametrize("give_way", [True, False])
+def test_shortest_path_fast_tick_equals_the_array_path(seed: int, give_way: bool) -> None:
+    fast, ref = ShortestPath(give_way=give_way), ShortestPath(give_way=give_way)
+    context = PolicyContext(idle_return=False, horizon=100, day=1)
+    reset = False
+    for w, rng in random_states(seed):
+        if not reset:
+            fast.reset(w.view, np.random.default_rng(seed), context)
+            ref.reset(w.view, np.random.default_rng(seed), context)
+            reset = True
+        goals = w.goals(bool(rng.random() < 0.5))
+        got, want = fast.moves(w.view, goals), ref._moves_arrays(w.view, goals)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+        assert fast._backed == ref._backed
+        assert fast._rng.bit_generator.state == ref._rng.bit_generator.state
+
+
 # ------------------------------------------------------------------ whole days
 NOT_ARRAYS = {"day", "horizon", "orders", "ticks", "decision_seconds", "wall_seconds"}
 NOT_ARRAYS |= {"extra", "timing_extra", "traces"}
@@ -181,9 +238,14 @@ def assert_same_day(a: DayResult, b: DayResult) -> None:
 
 
 def plain_day(monkeypatch, scenario, day: int, policy: str | None = None) -> DayResult:
-    """The day with every shortcut off: the numpy world, every tick computed."""
+    """The day with every shortcut off: the numpy world and policies, every tick computed."""
+    from policies.dispatch import asnas_kernels
+    from policies.navigation import shortest_path
+
     with monkeypatch.context() as m:
         m.setattr(world_kernel, "COMPILED", False)
+        m.setattr(asnas_kernels, "COMPILED", False)
+        m.setattr(shortest_path, "_COMPILED", False)
         return simulate_day(scenario, day, policy, skip_idle=False)
 
 

@@ -306,6 +306,11 @@ class World:
         a = np.asarray(assignment, dtype=np.int64)
         if a.shape != (self.n_robots,):
             raise ValueError(f"assignment must have one entry per robot ({self.n_robots})")
+        if (
+            self.compiled
+            and _k.assign_kernel(a, self._robots, self._n_orders, self._order_status) >= 0
+        ):
+            return  # unchanged, or checked and applied
         if not np.count_nonzero(a != self._robot_order):
             return  # unchanged (the usual case): nothing to check
         given = a[a != NO_ORDER]
@@ -398,9 +403,14 @@ class World:
         and (with ``idle_return``) every idle robot is parked or cannot park.
         The engine skips ahead while this is False.
         """
-        if self._n_waiting or np.count_nonzero(self._robot_load != NO_ORDER):
+        if self._n_waiting:
             return True
-        if np.count_nonzero(self._robot_order != NO_ORDER):
+        if self.compiled:
+            if _k.busy(self._robots):
+                return True
+        elif np.count_nonzero(self._robot_load != NO_ORDER) or np.count_nonzero(
+            self._robot_order != NO_ORDER
+        ):
             return True
         if idle_return:
             return bool(np.count_nonzero(self.goals(True) != self._robot_cell))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["goals_kernel", "resolve", "step_kernel"]
+__all__ = ["assign_kernel", "busy", "goals_kernel", "resolve", "step_kernel"]
 
 NO_ORDER = -1
 STAY = 0
@@ -314,6 +314,47 @@ def goals_kernel(
             count[goal[i]] = 0
 
 
+def assign_kernel(a, robots, n_orders, order_status):
+    """Apply assignment ``a`` to ``robots[ORDER]`` if it is valid (see :meth:`World.assign`).
+
+    Returns 0 when it is unchanged, 1 when it was valid and applied, -1 when
+    it was not checked here (it changed, and names an unknown, taken or
+    duplicated order, or the fleet is past the pairwise check's size): then
+    nothing changed and the caller's numpy checks decide and explain.
+    """
+    r = a.shape[0]
+    order = robots[ORDER]
+    same = True
+    for i in range(r):
+        if a[i] != order[i]:
+            same = False
+            break
+    if same:
+        return 0
+    if r > _SWAP_MATRIX_MAX:
+        return -1
+    for i in range(r):
+        v = a[i]
+        if v == NO_ORDER:
+            continue
+        if v < 0 or v >= n_orders or order_status[v] != WAITING_STATUS:
+            return -1
+        for k in range(i):
+            if a[k] == v:
+                return -1
+    for i in range(r):
+        order[i] = a[i]
+    return 1
+
+
+def busy(robots):
+    """Some robot carries or is assigned an order."""
+    for i in range(robots.shape[1]):
+        if robots[LOAD, i] != NO_ORDER or robots[ORDER, i] != NO_ORDER:
+            return True
+    return False
+
+
 COMPILED = False
 try:  # compiled: these loops run every tick
     from numba import njit
@@ -321,6 +362,8 @@ try:  # compiled: these loops run every tick
     resolve = njit(cache=True)(resolve)
     step_kernel = njit(cache=True)(step_kernel)
     goals_kernel = njit(cache=True)(goals_kernel)
+    assign_kernel = njit(cache=True)(assign_kernel)
+    busy = njit(cache=True)(busy)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass

@@ -70,6 +70,7 @@ import numpy as np
 import numpy.typing as npt
 
 from policies.base import PolicyContext
+from policies.dispatch import asnas_kernels as _kernels
 from whsim.layout import UNREACHABLE, Layout
 from whsim.world import NO_ORDER, WorldView
 
@@ -944,6 +945,7 @@ class MatrixDispatcher(abc.ABC):
         self._tick: tuple[np.ndarray, ...] | None = None  # (orders, robots, cells, loaded)
         self._column_of = np.empty(0, dtype=np.int64)  # see _seeds
         self._columned = np.empty(0, dtype=np.int64)
+        self._fast: tuple | None = None  # (view, arguments of a compiled exact path)
 
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
         """Drop the previous day's caches (order ids are per world); nothing else to prepare."""
@@ -1059,6 +1061,36 @@ class Asnas(MatrixDispatcher):
 
     name: ClassVar[str] = "asnas"
     swap: ClassVar[bool] = False
+
+    def assign(self, view: WorldView) -> np.ndarray:
+        """Recompute the whole assignment from the current state.
+
+        On the exact path over a floor with an all-pairs table, one compiled
+        call (:func:`~policies.dispatch.asnas_kernels.asnas_exact`) gives
+        :meth:`MatrixDispatcher.assign`'s answer (tested), without its dozen
+        numpy calls on two-element arrays; a subclass with its own
+        :meth:`columns` keeps the array path.
+        """
+        fast = self._fast
+        if fast is None or fast[0] is not view:
+            fast = self._fast = (view, self._kernel_args(view))
+        if fast[1] is not None:
+            out = np.empty(view.n_robots, dtype=np.int64)
+            # order_cell is read each tick: the world rebinds it as orders grow.
+            if _kernels.asnas_exact(*fast[1], view.order_cell, self.chaining, self.swap,
+                                    float(self.exact_max_pairs), out):  # fmt: skip
+                return out
+        return super().assign(view)
+
+    def _kernel_args(self, view: WorldView) -> tuple | None:
+        """The fixed arguments of the compiled exact path for ``view``, or None without one."""
+        layout = view.layout
+        if not _kernels.COMPILED or layout.all_pairs is None:
+            return None
+        if type(self).columns is not Asnas.columns:
+            return None
+        return (layout.all_pairs, view.cell_order, view.robot_cell, view.robot_load,
+                layout.nearest_entrance, layout.entrance_distance)  # fmt: skip
 
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """Steps 1-2 (and 3-4 with swap) of ASNAS."""

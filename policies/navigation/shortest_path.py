@@ -42,6 +42,8 @@ class ShortestPath:
         self.give_way = give_way
         self._rng = np.random.default_rng(0)
         self._backed: dict[int, int] = {}
+        self._fast: tuple | None = None  # (view, arguments of the compiled usual tick)
+        self._table: tuple | None = None  # (layout, its first-move table)
 
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
         """Take the day's policy stream (used only for side-steps after patience)."""
@@ -50,6 +52,36 @@ class ShortestPath:
 
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals``."""
+        fast = self._fast
+        if fast is None or fast[0] is not view:
+            fast = self._fast = (view, self._fast_args(view))
+        if fast[1] is not None:
+            # The usual tick: every first choice is free and nobody is
+            # blocked, so no rule below changes an action. The compiled loop
+            # answers it; any other tick takes the array path in full.
+            acts = np.empty(view.n_robots, dtype=np.int64)
+            if _first_choices(goals, *fast[1], acts):
+                return acts
+        return self._moves_arrays(view, goals)
+
+    def _fast_args(self, view: WorldView) -> tuple | None:
+        """The fixed arguments of :func:`_first_choices` for ``view``; None on a
+        floor without an all-pairs table (its first moves cost a search each)."""
+        layout = view.layout
+        if not _COMPILED or layout.all_pairs is None:
+            return None
+        if self._table is None or self._table[0] is not layout:
+            # The whole first-move table, read once per floor through the
+            # layout's public lookup (days of one scenario share their floor).
+            n = layout.n_cells
+            goal, cell = np.divmod(np.arange(n * n), n)
+            table = np.ascontiguousarray(layout.next_action(goal, cell).reshape(n, n))
+            self._table = (layout, table)
+        return (view.robot_cell, self._table[1], layout.neighbors, view.occupancy,
+                view.cell_capacity, view.human_at, view.blocked_streak)  # fmt: skip
+
+    def _moves_arrays(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
+        """:meth:`moves` in numpy: the reference the fast path is tested against."""
         cells = view.robot_cell
         acts = np.zeros(view.n_robots, dtype=np.int64)
         active = goals != cells
@@ -222,3 +254,36 @@ class ShortestPath:
                     exit_cell = cells[other]
                     acts[robot] = next(a for a in _MOVES if nbrs[cells[robot], a] == exit_cell)
                     break
+
+
+def _first_choices(goals, cells, table, neighbors, occupancy, capacity, human_at, streak, acts):
+    """Each robot's first choice into ``acts`` (``STAY`` at its goal); False,
+    leaving ``acts`` unfinished, when the full rules may change one: a first
+    choice is taken right now (robot at capacity or human) or a robot is blocked.
+
+    ``table[goal, cell]`` is ``layout.next_action``; read only where a robot
+    is away from its goal, as :meth:`ShortestPath._moves_arrays` reads it.
+    """
+    for i in range(cells.shape[0]):
+        if streak[i] != 0:
+            return False
+    for i in range(cells.shape[0]):
+        if goals[i] == cells[i]:
+            acts[i] = _STAY
+            continue
+        a = table[goals[i], cells[i]]
+        nxt = neighbors[cells[i], a]
+        if occupancy[nxt] >= capacity[nxt] or human_at[nxt]:
+            return False
+        acts[i] = a
+    return True
+
+
+_COMPILED = False
+try:  # compiled: this check runs every tick
+    from numba import njit
+
+    _first_choices = njit(cache=True)(_first_choices)
+    _COMPILED = True
+except ImportError:  # pragma: no cover - numba is a core dependency
+    pass
