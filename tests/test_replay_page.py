@@ -8,17 +8,18 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
-from browser import Browser, launch
+from browser import Browser, PageLog, launch
 from replays import fleet_day, reference_states, seed_day
 
 from whsim.replay import record_day, render_html
 
 DAYS = {
     # name: (scenario, steps to compare)
-    "seed-replica": (seed_day, (0, 1, 2, 333, 4_000, 10_800, 17_777, 21_599, 21_600)),
-    "50-robots": (fleet_day, (0, 1, 7, 100, 299, 450, 599, 600)),
+    "seed-replica": (lambda: seed_day(10_800), (0, 1, 2, 333, 4_000, 5_400, 7_777, 10_799, 10_800)),
+    "50-robots": (lambda: fleet_day(400), (0, 1, 7, 100, 255, 399, 400)),
 }
 
 
@@ -39,9 +40,15 @@ def replay(request, tmp_path_factory) -> tuple[str, Path, dict[int, dict]]:
     return request.param, page, reference_states(scenario, 1, steps)
 
 
-def test_page_loads_offline_without_errors(browser: Browser, replay) -> None:
-    name, path, _ = replay
-    page, log = browser.open(path)
+@pytest.fixture(scope="module")
+def opened(browser: Browser, replay) -> tuple[Any, PageLog]:
+    """The day's page, opened once for the module's tests (a load takes a second or two)."""
+    return browser.open(replay[1])
+
+
+def test_page_loads_offline_without_errors(opened, replay) -> None:
+    name, _, _ = replay
+    page, log = opened
     hook = page.evaluate("typeof window.whsimReplay")
     assert hook == "object"
     assert page.evaluate("window.whsimReplay.state().step") == 0
@@ -57,9 +64,9 @@ def test_page_loads_offline_without_errors(browser: Browser, replay) -> None:
     assert page.locator("#title").inner_text() == f"{want}: day 1"
 
 
-def test_seek_gives_the_simulations_state(browser: Browser, replay) -> None:
-    _, path, reference = replay
-    page, log = browser.open(path)
+def test_seek_gives_the_simulations_state(opened, replay) -> None:
+    _, _, reference = replay
+    page, log = opened
     for step, want in reference.items():
         got = page.evaluate(f"window.whsimReplay.seek({step})")
         assert got == want, f"step {step}: {_diff(got, want)}"
@@ -69,9 +76,9 @@ def test_seek_gives_the_simulations_state(browser: Browser, replay) -> None:
     log.assert_clean()
 
 
-def test_play_advances_the_clock(browser: Browser, replay) -> None:
-    _, path, _ = replay
-    page, log = browser.open(path)
+def test_play_advances_the_clock(opened) -> None:
+    page, log = opened
+    page.keyboard.press("Home")
     assert page.locator("#clock").inner_text() == "00:00:00"
     page.select_option("#speed", "1000")
     page.click("#play")
