@@ -393,7 +393,7 @@ def render_html(recording: DayRecording, *, title: str | None = None) -> str:
     template = resources.files("whsim").joinpath(TEMPLATE).read_text("utf-8")
     data = recording.payload()
     if title is not None:
-        data["meta"]["title"] = title
+        data["meta"] = {**data["meta"], "title": title}  # the recording keeps its own meta
     blob = json.dumps(data, separators=(",", ":")).replace("<", "\\u003c")
     return template.replace("/*WHSIM_REPLAY_DATA*/", blob, 1)
 
