@@ -21,9 +21,10 @@ the day's order log already says when each arrived, was picked up, dropped
 off or lost. The page rebuilds keyframes on load, so a seek is one copy and
 a few hundred steps of deltas.
 
-Typical sizes (``whsim replay``, measured): an 18-h seed-replica day (two
-robots) is well under 2 MB, and a one-hour, 500-robot warehouse-20-40 day
-under 20 MB; see the README's Replay section for the figures.
+Sizes (``benchmarks/bench_replay.py``): an 18-h seed-replica day (two robots,
+35,062 cell changes) makes a 0.72 MB page, a one-hour warehouse-20-40 day
+(500 robots, 1.44 million cell changes) an 8.4 MB page: about four bytes per
+change (two for the robot id and two for the cell, base64 adds a third).
 
 :func:`write_replay` re-simulates a day of an existing run folder from its
 ``run.json`` (runs are deterministic) and refuses to write a page when the
