@@ -15,7 +15,9 @@ def replay(
     day: Annotated[int, typer.Option("--day", help="The day to replay (1-based).")] = 1,
     page: Annotated[
         Path | None,
-        typer.Option("--out", help="The page to write (default: RUN_DIR/replay.html)."),
+        typer.Option(
+            "--out", help="The page (default: RUN_DIR/replay.html; replay_dayN.html for N > 1)."
+        ),
     ] = None,
 ) -> None:
     """Write RUN_DIR/replay.html: the day re-simulated from run.json, checked, animated.
