@@ -201,9 +201,8 @@ def train_superagent(
             with ``exc.result`` attached (its ``resume_step`` is where
             ``--resume`` continues).
     """
-    from policies.learning.assign import AppendLog
     from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
-    from policies.learning.logger import LOG_FIELDS, TrainLogger
+    from policies.learning.logger import LOG_FIELDS, AppendLog, TrainLogger
     from whsim.atomic import atomic_write_bytes
     from whsim.envs.dispatch import DispatchEnv
     from whsim.modelfile import write_sidecar

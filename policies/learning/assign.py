@@ -35,11 +35,9 @@ the day it redoes) and appends.
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -54,6 +52,7 @@ from policies.dispatch.ddqn import (
     Decision,
     QModel,
 )
+from policies.learning.logger import AppendLog
 from whsim.errors import ModelFileError, WhsimError
 
 __all__ = [
@@ -62,7 +61,6 @@ __all__ = [
     "LOG_COLUMNS",
     "TRAIN_DAY_BASE",
     "VALIDATION_DAY0",
-    "AppendLog",
     "AssignTrainer",
     "evaluate_days",
     "read_checkpoint",
@@ -82,63 +80,6 @@ TRAIN_DAY_BASE = 1_000_000
 """Training day k is day ``TRAIN_DAY_BASE + k`` of the scenario (never an evaluation day)."""
 VALIDATION_DAY0 = 501
 """First validation day (model selection); test days are ``1..K``."""
-
-
-class AppendLog:
-    """A training log CSV that a resumed run continues instead of rewriting.
-
-    Rows are written as :class:`~policies.learning.logger.TrainLogger` writes
-    them (``csv.DictWriter``, unknown keys ignored, None empty). A new log
-    writes the header; a resumed one (``resume_at`` set) first cuts the file
-    back to ``resume_at`` bytes, the length its checkpoint recorded, so the
-    rows before it stay untouched and rows of redone work are not doubled.
-
-    Args:
-        path: The CSV file (its folder must exist).
-        fields: The columns.
-        resume_at: Byte length to continue from, or None for a new log.
-
-    Raises:
-        ModelFileError: ``resume_at`` is set but the file is missing or shorter.
-    """
-
-    def __init__(self, path: Path, fields: Sequence[str], resume_at: int | None = None) -> None:
-        self.path = Path(path)
-        self.fields = tuple(fields)
-        if resume_at is None:
-            self._file = self.path.open("w", newline="", encoding="utf-8")
-            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
-            self._csv.writeheader()
-        else:
-            size = self.path.stat().st_size if self.path.is_file() else -1
-            if size < int(resume_at):
-                have = "missing" if size < 0 else f"{size} bytes"
-                raise ModelFileError(
-                    f"{self.path}: the checkpoint continues a log of {resume_at} bytes, but "
-                    f"the file is {have}; restore it or train without --resume"
-                )
-            with self.path.open("r+b") as fh:
-                fh.truncate(int(resume_at))
-            self._file = self.path.open("a", newline="", encoding="utf-8")
-            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
-        self._file.flush()
-
-    def log(self, row: Mapping[str, Any], kind: str = "") -> None:
-        """Write one row (``kind`` fills a ``kind`` column when there is one)."""
-        data = {k: ("" if v is None else v) for k, v in row.items()}
-        if kind:
-            data["kind"] = kind
-        self._csv.writerow(data)
-
-    def tell(self) -> int:
-        """The file's length in bytes once every row so far is on disk."""
-        self._file.flush()
-        return os.fstat(self._file.fileno()).st_size
-
-    def close(self) -> None:
-        """Flush and close the file (idempotent)."""
-        if not self._file.closed:
-            self._file.close()
 
 
 class _Net:

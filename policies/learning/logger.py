@@ -13,12 +13,15 @@ from __future__ import annotations
 import csv
 import importlib.util
 import math
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-__all__ = ["LOG_FIELDS", "TrainLogger", "tensorboard_available"]
+from whsim.errors import ModelFileError
+
+__all__ = ["LOG_FIELDS", "AppendLog", "TrainLogger", "tensorboard_available"]
 
 LOG_FIELDS = (
     "kind",
@@ -141,3 +144,60 @@ class TrainLogger:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+class AppendLog:
+    """A training log CSV that a resumed run continues instead of rewriting.
+
+    Rows are written as :class:`TrainLogger` writes
+    them (``csv.DictWriter``, unknown keys ignored, None empty). A new log
+    writes the header; a resumed one (``resume_at`` set) first cuts the file
+    back to ``resume_at`` bytes, the length its checkpoint recorded, so the
+    rows before it stay untouched and rows of redone work are not doubled.
+
+    Args:
+        path: The CSV file (its folder must exist).
+        fields: The columns.
+        resume_at: Byte length to continue from, or None for a new log.
+
+    Raises:
+        ModelFileError: ``resume_at`` is set but the file is missing or shorter.
+    """
+
+    def __init__(self, path: Path, fields: Sequence[str], resume_at: int | None = None) -> None:
+        self.path = Path(path)
+        self.fields = tuple(fields)
+        if resume_at is None:
+            self._file = self.path.open("w", newline="", encoding="utf-8")
+            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
+            self._csv.writeheader()
+        else:
+            size = self.path.stat().st_size if self.path.is_file() else -1
+            if size < int(resume_at):
+                have = "missing" if size < 0 else f"{size} bytes"
+                raise ModelFileError(
+                    f"{self.path}: the checkpoint continues a log of {resume_at} bytes, but "
+                    f"the file is {have}; restore it or train without --resume"
+                )
+            with self.path.open("r+b") as fh:
+                fh.truncate(int(resume_at))
+            self._file = self.path.open("a", newline="", encoding="utf-8")
+            self._csv = csv.DictWriter(self._file, fieldnames=self.fields, extrasaction="ignore")
+        self._file.flush()
+
+    def log(self, row: Mapping[str, Any], kind: str = "") -> None:
+        """Write one row (``kind`` fills a ``kind`` column when there is one)."""
+        data = {k: ("" if v is None else v) for k, v in row.items()}
+        if kind:
+            data["kind"] = kind
+        self._csv.writerow(data)
+
+    def tell(self) -> int:
+        """The file's length in bytes once every row so far is on disk."""
+        self._file.flush()
+        return os.fstat(self._file.fileno()).st_size
+
+    def close(self) -> None:
+        """Flush and close the file (idempotent)."""
+        if not self._file.closed:
+            self._file.close()
