@@ -218,7 +218,8 @@ def test_shortest_path_fast_tick_equals_the_array_path(seed: int, give_way: bool
         goals = w.goals(bool(rng.random() < 0.5))
         got, want = fast.moves(w.view, goals), ref._moves_arrays(w.view, goals)
         assert got.dtype == want.dtype and np.array_equal(got, want)
-        assert fast._backed == ref._backed
+        backed = {i: int(b) for i, b in enumerate(fast._backed_to) if b >= 0}
+        assert backed == ref._backed
         assert fast._rng.bit_generator.state == ref._rng.bit_generator.state
 
 

@@ -214,6 +214,8 @@ class World:
         # A human_at lookup with index -1 (a move off the grid) reads False.
         self._human_at = np.concatenate([self._human_at, [False]])
         self._count = np.zeros(n, dtype=np.int64)  # the kernels' per-cell scratch, kept zero
+        self._step_args: tuple | None = None  # see _kernel_args
+        self._goals_args: tuple | None = None
         self._view = WorldView(self)
 
     # ---------------------------------------------------------------- views
@@ -281,6 +283,7 @@ class World:
             setattr(self, name, new)
         # Rebind, not replace: a policy holding the view must see the new orders.
         self._view._bind_orders()
+        self._step_args = self._goals_args = None  # they hold the old arrays
 
     def waiting_orders(self) -> np.ndarray:
         """Ids of the orders waiting for pickup, ascending (arrival order)."""
@@ -340,10 +343,13 @@ class World:
         if not self.compiled:
             return self._goals_arrays(idle_return)
         goal = np.empty(self.n_robots, dtype=np.int64)
-        layout = self.layout
-        _k.goals_kernel(self._robots, idle_return, self._order_cell, layout.nearest_entrance,
-                        layout.is_entrance, layout.neighbors, self._occupancy,
-                        self._cell_capacity, self._human_at, self._count, goal)  # fmt: skip
+        args = self._goals_args
+        if args is None:
+            lay = self.layout
+            cells = (self._occupancy, self._cell_capacity, self._human_at, self._count)
+            args = (self._order_cell, self._robots, lay.nearest_entrance, lay.is_entrance)
+            args = self._goals_args = (*args, lay.neighbors, *cells)
+        _k.goals_kernel(idle_return, goal, *args)
         return goal
 
     def _goals_arrays(self, idle_return: bool) -> np.ndarray:
@@ -435,18 +441,28 @@ class World:
         if self.compiled and moves.shape == (r,):
             flags = _NO_FLAGS if waiting is None else np.asarray(waiting, dtype=bool)
             out = np.empty((5, r), dtype=bool)
-            picked = _k.step_kernel(
-                self._robots, moves, flags, float(time), self.patience, self._has_station,
-                self._n_humans, self.layout.neighbors, self.layout.is_entrance,
-                self._is_station, self._human_at, self._occupancy, self._cell_capacity,
-                self._cell_order, self.blocked_by_cell, self.visits, self._count,
-                self._order_cell, self._order_status, self._order_pickup,
-                self._order_dropoff, self._order_robot, self._order_handling, out,
-            )  # fmt: skip
+            args = self._step_args
+            if args is None:
+                args = self._step_args = self._kernel_args()
+            picked = _k.step_kernel(moves, flags, float(time), out, *args)
             if picked >= 0:  # else a move was no action: nothing changed
                 self._n_waiting -= picked
                 return StepOutcome(out[0], out[1], out[2], out[3], out[4])
         return self._step_arrays(moves, time, waiting)
+
+    def _kernel_args(self) -> tuple:
+        """The arguments of :func:`~whsim.world_kernel.step_kernel` after the tick's own.
+
+        Taken once and kept (a tick then reads no attribute); the order arrays
+        are rebound when they grow, which drops this (see :meth:`_grow_orders`).
+        """
+        layout = self.layout
+        return (self._robots, self.patience, self._has_station, self._n_humans,
+                layout.neighbors, layout.is_entrance, self._is_station, self._human_at,
+                self._occupancy, self._cell_capacity, self._cell_order, self.blocked_by_cell,
+                self.visits, self._count, self._order_cell, self._order_status,
+                self._order_pickup, self._order_dropoff, self._order_robot,
+                self._order_handling)  # fmt: skip
 
     def _step_arrays(
         self, moves: np.ndarray, time: float, waiting: np.ndarray | None

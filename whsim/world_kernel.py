@@ -114,10 +114,11 @@ def resolve(cur, want, human_at, n_humans, occupancy, cap, count, final):
 
 
 def step_kernel(
-    robots,
     moves,
     waiting,
     time,
+    out,
+    robots,
     patience,
     has_station,
     n_humans,
@@ -137,7 +138,6 @@ def step_kernel(
     order_dropoff,
     order_robot,
     order_handling,
-    out,
 ):
     """One fleet tick in place (see :meth:`World.step`); returns the pickups made.
 
@@ -240,9 +240,10 @@ def step_kernel(
 
 
 def goals_kernel(
-    robots,
     idle_return,
+    goal,
     order_cell,
+    robots,
     nearest_entrance,
     is_entrance,
     neighbors,
@@ -250,7 +251,6 @@ def goals_kernel(
     cap,
     human_at,
     count,
-    goal,
 ):
     """Each robot's goal cell into ``goal`` (see :meth:`World.goals`).
 

@@ -44,29 +44,33 @@ class ShortestPath:
         self._backed: dict[int, int] = {}
         self._fast: tuple | None = None  # (view, arguments of the compiled usual tick)
         self._table: tuple | None = None  # (layout, its first-move table)
+        self._backed_to = np.empty(0, dtype=np.int64)  # the compiled path's _backed
 
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
         """Take the day's policy stream (used only for side-steps after patience)."""
         self._rng = rng
         self._backed = {}
+        self._fast = None  # rebuilt (with an empty _backed_to) on the first tick
 
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals``."""
         fast = self._fast
         if fast is None or fast[0] is not view:
             fast = self._fast = (view, self._fast_args(view))
-        if fast[1] is not None:
-            # The usual tick: every first choice is free and nobody is
-            # blocked, so no rule below changes an action. The compiled loop
-            # answers it; any other tick takes the array path in full.
-            acts = np.empty(view.n_robots, dtype=np.int64)
-            if _first_choices(goals, *fast[1], acts):
-                return acts
-        return self._moves_arrays(view, goals)
+        if fast[1] is None:
+            return self._moves_arrays(view, goals)
+        # The deterministic rules (first choices, equally short free moves,
+        # head-on conflicts) in one compiled call (:func:`_plan`); the rules
+        # that draw from the policy stream stay in Python, in the same order.
+        acts = np.empty(view.n_robots, dtype=np.int64)
+        if _plan(goals, acts, *fast[1]) == _PLAN_PATIENCE:
+            active = goals != view.robot_cell
+            self._patience(view, view.robot_cell, acts, active, active.nonzero()[0])
+        return acts
 
     def _fast_args(self, view: WorldView) -> tuple | None:
-        """The fixed arguments of :func:`_first_choices` for ``view``; None on a
-        floor without an all-pairs table (its first moves cost a search each)."""
+        """The fixed arguments of :func:`_plan` for ``view``; None on a floor
+        without an all-pairs table (its first moves cost a search each)."""
         layout = view.layout
         if not _COMPILED or layout.all_pairs is None:
             return None
@@ -77,11 +81,15 @@ class ShortestPath:
             goal, cell = np.divmod(np.arange(n * n), n)
             table = np.ascontiguousarray(layout.next_action(goal, cell).reshape(n, n))
             self._table = (layout, table)
-        return (view.robot_cell, self._table[1], layout.neighbors, view.occupancy,
-                view.cell_capacity, view.human_at, view.blocked_streak)  # fmt: skip
+        # Who backed up for whom last tick (the dict _backed of the array path).
+        self._backed_to = np.full(view.n_robots, -1, dtype=np.int64)
+        return (view.robot_cell, self._table[1], layout.all_pairs, layout.neighbors,
+                layout.is_entrance, view.occupancy, view.cell_capacity, view.human_at,
+                view.blocked_streak, self._backed_to, view.patience,
+                self.give_way and view.n_robots > 1)  # fmt: skip
 
     def _moves_arrays(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
-        """:meth:`moves` in numpy: the reference the fast path is tested against."""
+        """:meth:`moves` in numpy: the reference the compiled path is tested against."""
         cells = view.robot_cell
         acts = np.zeros(view.n_robots, dtype=np.int64)
         active = goals != cells
@@ -110,14 +118,26 @@ class ShortestPath:
                 self._head_on(view, goals, cells, acts, full)
         # Patience applies to a lone robot too: a standing human blocks it.
         if np.count_nonzero(view.blocked_streak):
-            full = (view.occupancy >= view.cell_capacity) | view.human_at
-            if view.blocked_streak.max() >= view.patience:
-                stuck = idx[view.blocked_streak[idx] >= view.patience]
-                for robot in stuck.tolist():
-                    acts[robot] = self._random_side_step(layout.neighbors[cells[robot]], full)
-            if self.give_way and view.n_robots > 1:
-                self._give_way(view, cells, acts, active, full)
+            self._patience(view, cells, acts, active, idx)
         return acts
+
+    def _patience(
+        self,
+        view: WorldView,
+        cells: np.ndarray,
+        acts: np.ndarray,
+        active: np.ndarray,
+        idx: np.ndarray,
+    ) -> None:
+        """Side-steps after patience, then giving way (both draw from the stream)."""
+        layout = view.layout
+        full = (view.occupancy >= view.cell_capacity) | view.human_at
+        if view.blocked_streak.max() >= view.patience:
+            stuck = idx[view.blocked_streak[idx] >= view.patience]
+            for robot in stuck.tolist():
+                acts[robot] = self._random_side_step(layout.neighbors[cells[robot]], full)
+        if self.give_way and view.n_robots > 1:
+            self._give_way(view, cells, acts, active, full)
 
     def _head_on(
         self,
@@ -256,34 +276,175 @@ class ShortestPath:
                     break
 
 
-def _first_choices(goals, cells, table, neighbors, occupancy, capacity, human_at, streak, acts):
-    """Each robot's first choice into ``acts`` (``STAY`` at its goal); False,
-    leaving ``acts`` unfinished, when the full rules may change one: a first
-    choice is taken right now (robot at capacity or human) or a robot is blocked.
+_PLAN_IDLE, _PLAN_DONE, _PLAN_PATIENCE = 0, 1, 2
+_BIG = np.int64(UNREACHABLE)
 
-    ``table[goal, cell]`` is ``layout.next_action``; read only where a robot
-    is away from its goal, as :meth:`ShortestPath._moves_arrays` reads it.
+
+def _plan(
+    goals,
+    acts,
+    cells,
+    table,
+    dist,
+    neighbors,
+    is_entrance,
+    occupancy,
+    capacity,
+    human_at,
+    streak,
+    backed,
+    patience,
+    give_way,
+):
+    """The deterministic part of :meth:`ShortestPath._moves_arrays`, as loops.
+
+    Writes each robot's action into ``acts``: its first choice
+    (``table[goal, cell]``, ``layout.next_action``), or where that cell is
+    taken right now the equally short free move (then the action order);
+    then head-on conflicts are settled as :meth:`ShortestPath._head_on` does,
+    with ``backed[i]`` (-1: none) for its dict of who backed up for whom.
+    ``dist`` is the all-pairs table (``dist[goal, cell]``).
+
+    Returns:
+        ``_PLAN_IDLE`` when no robot is away from its goal (all ``STAY``);
+        ``_PLAN_PATIENCE`` when :meth:`ShortestPath._patience` may change an
+        action (a robot away from its goal has waited ``patience`` steps, or
+        ``give_way`` and some robot is blocked): it follows in Python, as it
+        draws from the policy stream; else ``_PLAN_DONE``.
     """
-    for i in range(cells.shape[0]):
-        if streak[i] != 0:
-            return False
-    for i in range(cells.shape[0]):
-        if goals[i] == cells[i]:
-            acts[i] = _STAY
+    r = cells.shape[0]
+    n_active = 0
+    crowded = False
+    taken = np.zeros(r, dtype=np.bool_)
+    for i in range(r):
+        acts[i] = _STAY
+        if goals[i] != cells[i]:
+            n_active += 1
+            a = table[goals[i], cells[i]]
+            acts[i] = a
+            nxt = neighbors[cells[i], a]
+            if occupancy[nxt] >= capacity[nxt] or human_at[nxt]:
+                taken[i] = True
+                crowded = True
+    if n_active == 0:
+        return _PLAN_IDLE
+    if crowded:
+        for i in range(r):
+            if not taken[i]:
+                continue
+            best, best_key, best_d = -1, _BIG * 64, _BIG
+            for k in range(4):
+                c = neighbors[cells[i], k + 1]
+                d = np.int64(dist[goals[i], c]) if c >= 0 else _BIG
+                # A wall's "full" reads the last cell, as the array path's
+                # full[-1] does; it only orders unreachable moves.
+                full = occupancy[c] >= capacity[c] or human_at[c]
+                key = d * 16 + full * 8 + k
+                if key < best_key:
+                    best, best_key, best_d = k, key, d
+            if best_d < _BIG:
+                acts[i] = best + 1
+        if r > 1:
+            _settle_head_on(goals, cells, dist, neighbors, is_entrance, occupancy, capacity,
+                            human_at, backed, acts)  # fmt: skip
+    for i in range(r):
+        if streak[i] != 0 and (give_way or (goals[i] != cells[i] and streak[i] >= patience)):
+            return _PLAN_PATIENCE
+    return _PLAN_DONE
+
+
+def _settle_head_on(
+    goals, cells, dist, neighbors, is_entrance, occupancy, capacity, human_at, backed, acts
+):
+    """:meth:`ShortestPath._head_on` as loops (``backed`` for its ``_backed``)."""
+    r = cells.shape[0]
+    tgt = np.empty(r, dtype=np.int64)
+    for i in range(r):
+        tgt[i] = neighbors[cells[i], acts[i]]
+    prev = backed.copy()  # last tick's; kept one tick only
+    backed[:] = -1
+    # The pairs, from the actions as they stand now, lower pair first.
+    n_pairs = 0
+    pair_i = np.empty(r * (r - 1) // 2, dtype=np.int64)
+    pair_j = np.empty(r * (r - 1) // 2, dtype=np.int64)
+    for i in range(r):
+        if acts[i] == _STAY:
             continue
-        a = table[goals[i], cells[i]]
-        nxt = neighbors[cells[i], a]
-        if occupancy[nxt] >= capacity[nxt] or human_at[nxt]:
-            return False
-        acts[i] = a
-    return True
+        for j in range(i + 1, r):
+            if acts[j] != _STAY and tgt[i] == cells[j] and cells[i] == tgt[j]:
+                pair_i[n_pairs], pair_j[n_pairs] = i, j
+                n_pairs += 1
+    for p in range(n_pairs):
+        i, j = pair_i[p], pair_j[p]
+        waited = False
+        for a in (i, j):
+            c = cells[a]
+            if is_entrance[c] and occupancy[c] < capacity[c]:
+                acts[a] = _STAY  # on an entrance with room the other comes in
+                waited = True
+                break
+        if not waited:
+            # Tries in order: j then i off the other's way; then backing up,
+            # the one that backed up for the same robot last tick first.
+            first_back = i if prev[i] == j else j
+            moved = False
+            for t in range(4):
+                if t == 0:
+                    a, b = j, i
+                elif t == 1:
+                    a, b = i, j
+                elif t == 2:
+                    a = first_back
+                    b = j if a == i else i
+                else:
+                    a = j if first_back == i else i
+                    b = j if a == i else i
+                clear_of = goals[b] if t < 2 else -1
+                step = _aside(goals[a], cells[a], cells[b], tgt, dist, neighbors, occupancy,
+                              capacity, human_at, clear_of)  # fmt: skip
+                if step != _STAY:
+                    acts[a] = step
+                    if t >= 2:
+                        backed[a] = b
+                    moved = True
+                    break
+            if not moved:
+                acts[i] = _STAY
+                acts[j] = _STAY
+        for k in range(r):
+            tgt[k] = neighbors[cells[k], acts[k]]
+
+
+def _aside(goal, cell, other, tgt, dist, neighbors, occupancy, capacity, human_at, clear_of):
+    """:meth:`ShortestPath._step_aside` as a loop."""
+    limit = dist[clear_of, cell] if clear_of >= 0 else 0
+    best, best_d = _STAY, _BIG + 1
+    for a in range(1, 5):
+        c = neighbors[cell, a]
+        if c < 0 or c == other or occupancy[c] >= capacity[c] or human_at[c]:
+            continue
+        hit = False
+        for k in range(tgt.shape[0]):
+            if tgt[k] == c:
+                hit = True
+                break
+        if hit:
+            continue
+        if clear_of >= 0 and dist[clear_of, c] < limit:
+            continue
+        d = dist[goal, c]
+        if d < best_d:
+            best, best_d = a, d
+    return best
 
 
 _COMPILED = False
 try:  # compiled: this check runs every tick
     from numba import njit
 
-    _first_choices = njit(cache=True)(_first_choices)
+    _aside = njit(cache=True)(_aside)
+    _settle_head_on = njit(cache=True)(_settle_head_on)
+    _plan = njit(cache=True)(_plan)
     _COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
