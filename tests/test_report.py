@@ -8,6 +8,7 @@ import math
 import os
 from pathlib import Path
 from types import SimpleNamespace
+from xml.etree import ElementTree
 
 import numpy as np
 import pandas as pd
@@ -279,7 +280,7 @@ def test_html_escapes_user_strings(tmp_path: Path) -> None:
     assert "\\<script>" in (out / "report.md").read_text()
 
 
-def test_plots_are_png_and_embedded(tmp_path: Path, two_days: RunResult) -> None:
+def test_figures_are_files_and_inline(tmp_path: Path, two_days: RunResult) -> None:
     layout = two_days.scenario.build_layout()
     for png in (
         plots.cumulative_orders_png(two_days),
@@ -289,20 +290,28 @@ def test_plots_are_png_and_embedded(tmp_path: Path, two_days: RunResult) -> None
     ):
         assert png.startswith(b"\x89PNG")
     out = write_run(two_days, tmp_path / "r")
-    pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == [
-        "cumulative_orders.png",
-        "day_1_summary.png",
-        "day_2_summary.png",
-        "per_robot.png",
+    figures = sorted(p.name for p in out.iterdir() if p.suffix in (".png", ".svg"))
+    assert figures == [
+        "cumulative_orders.svg",
+        "heatmap_arrivals.png",
+        "heatmap_visits.png",
+        "per_robot.svg",
     ]
-    assert (out / "day_1_summary.png").read_bytes().startswith(b"\x89PNG")
-    assert "](day_2_summary.png)" in (out / "report.md").read_text()
-    assert (out / "report.html").read_text().count('src="data:image/png;base64,') == 4
+    for name in ("cumulative_orders.svg", "per_robot.svg"):
+        root = ElementTree.fromstring((out / name).read_text())
+        assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    assert (out / "heatmap_visits.png").read_bytes().startswith(b"\x89PNG")
+    md = (out / "report.md").read_text()
+    assert "](cumulative_orders.svg)" in md and "](heatmap_arrivals.png)" in md
+    page = (out / "report.html").read_text()
+    # Two fleet heatmaps and one panel per robot, all embedded; the charts inline.
+    assert page.count('src="data:image/png;base64,') == 2 + two_days.robots
+    assert page.count("<svg ") >= 2
     # A rewrite without plots removes the old figures and their links.
     write_run(two_days, out, plots=False, force=True)
-    assert not list(out.glob("*.png"))
+    assert not [p for p in out.iterdir() if p.suffix in (".png", ".svg")]
     assert ".png" not in (out / "report.md").read_text()
+    assert ".svg" not in (out / "report.md").read_text()
 
 
 # ----------------------------------------------------------------- compare

@@ -5,16 +5,22 @@ A compare folder holds one run folder per policy (see
 and beside them:
 
 ``compare.md``, ``compare.html``
-    The seed's tables per policy, totals per policy, the paired difference of
-    each policy against the baseline with a 95 % t-interval over days, and a
-    bar chart.
+    Links to each policy's report (and replay, when its folder has one), the
+    totals per policy, the paired difference of each policy against the
+    baseline with a 95 % t-interval over days (a table and a dot-and-whisker
+    chart per measure), and the seed's tables per policy.
 ``compare_totals.csv``
     One row per policy: means over days of the main summary columns (the
     wall-clock decision time per tick appears only in the Markdown/HTML).
 ``compare_paired.csv``
     One row per (policy, measure): the paired difference against the baseline.
-``compare_orders.png``
-    Mean orders fulfilled per policy with 95 % interval error bars.
+``compare_orders.svg``
+    Mean orders fulfilled per policy with its 95 % interval over days, on an
+    axis that hugs the data (it does not start at 0, so 318.5 and 327 look
+    apart; the chart says so).
+``compare_paired_orders.svg``, ``compare_paired_distance.svg``
+    The paired differences against the baseline with their 95 % intervals,
+    around a zero line (:mod:`whsim.report.charts`).
 
 Both reports open with each policy's interruption banner and gridlock
 warnings (:func:`whsim.report.render.gridlock_warnings`).
@@ -33,6 +39,7 @@ from __future__ import annotations
 
 import hashlib
 import html
+import math
 import os
 import re
 import shlex
@@ -40,27 +47,28 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pandas as pd
+from scipy import stats
 
 from whsim.atomic import (
     FolderLock,
-    atomic_write_bytes,
     atomic_write_csv,
     atomic_write_text,
     staged_folder,
 )
 from whsim.errors import WhsimError
-from whsim.report.plots import compare_bars_png
+from whsim.report.charts import Interval, dot_whisker
 from whsim.report.render import (
     _prepare_dir,
     _write_run_files,
     banner_text,
     gridlock_warnings,
-    html_figure,
     html_page,
     html_table,
     markdown_table,
     md_escape,
+    stage_write,
 )
 from whsim.report.tables import (
     SEED_FLOAT_FORMAT,
@@ -350,13 +358,69 @@ def _write_compare_files(
         index=False,
     )
     atomic_write_csv(out_dir / "compare_paired.csv", paired, index=False)
-    chart = compare_bars_png(runs) if plots else None
-    if chart is not None:
-        atomic_write_bytes(out_dir / "compare_orders.png", chart)
+    charts = compare_charts(runs, paired, runs[baseline].label) if plots else {}
+    for name, (_, svg) in charts.items():
+        stage_write(out_dir / name, svg)
+    replays = [(out_dir / f / "replay.html").is_file() for f in folders]
 
-    ctx = _Context(runs, folders, baseline, totals, paired, chart, command, days_planned)
+    # The folder column only repeats the policy on the page: the links say where.
+    shown = totals.drop(columns=["Folder"], errors="ignore")
+    ctx = _Context(runs, folders, baseline, shown, paired, charts, command, days_planned)
+    ctx.replays = replays
     atomic_write_text(out_dir / "compare.md", _compare_md(ctx))
     atomic_write_text(out_dir / "compare.html", _compare_html(ctx))
+
+
+def compare_charts(
+    runs: Sequence[RunResult], paired: pd.DataFrame, base_label: str, confidence: float = 0.95
+) -> dict[str, tuple[str, str]]:
+    """``{file name: (caption, svg)}`` of the comparison's charts.
+
+    ``compare_orders.svg``: each policy's mean orders fulfilled per day with
+    its Student-t interval over days, on an axis around the data.
+    ``compare_paired_<measure>.svg``: the rows of ``paired``
+    (:func:`paired_frame`) of each measure as dots and whiskers around zero.
+    """
+    rows = []
+    for run in runs:
+        v = np.array([d.order_counts()["fulfilled"] for d in run.days], dtype=float)
+        mean = float(v.mean()) if len(v) else math.nan
+        low = high = math.nan
+        if len(v) > 1:
+            half = float(stats.t.ppf(0.5 + confidence / 2, len(v) - 1)) * float(v.std(ddof=1))
+            low, high = mean - half / math.sqrt(len(v)), mean + half / math.sqrt(len(v))
+        rows.append(Interval(run.label, mean, low, high))
+    out = {
+        "compare_orders.svg": (
+            "Orders fulfilled per day by policy",
+            dot_whisker(
+                rows,
+                title=f"Orders fulfilled per day, mean and {confidence:.0%} interval over days",
+                xlabel="Orders fulfilled per day",
+                zero=False,
+                note="The axis does not start at 0: it spans the policies' intervals.",
+            ),
+        )
+    }
+    for col, measure in PAIRED_MEASURES.items():
+        part = paired[paired["Measure"] == measure]
+        if part.empty:
+            continue
+        key = "orders" if col == "orders_fulfilled" else "distance"
+        diffs = [
+            Interval(str(r["Policy"]), r["Mean difference"], r["95% low"], r["95% high"])
+            for r in part.to_dict("records")
+        ]
+        out[f"compare_paired_{key}.svg"] = (
+            f"Paired difference in {measure.lower()} versus {base_label}",
+            dot_whisker(
+                diffs,
+                title=f"{measure} per day, policy - {base_label} (95% interval)",
+                xlabel=f"Difference in {measure.lower()} per day (0: same as the baseline)",
+                zero=True,
+            ),
+        )
+    return out
 
 
 class _Context:
@@ -369,7 +433,7 @@ class _Context:
         baseline: int,
         totals: pd.DataFrame,
         paired: pd.DataFrame,
-        chart: bytes | None,
+        charts: dict[str, tuple[str, str]],
         command: Sequence[str] | None,
         days_planned: int | None,
     ) -> None:
@@ -378,7 +442,8 @@ class _Context:
         self.baseline = baseline
         self.totals = totals
         self.paired = paired
-        self.chart = chart
+        self.charts = charts
+        self.replays = [False] * len(runs)
         self.command = command
         first = runs[0].scenario
         self.title = f"Compare on {first.name}"
@@ -420,14 +485,21 @@ def _compare_md(ctx: _Context) -> str:
     out += [md_escape(ctx.crn_note()), ""]
     if ctx.command:
         out += [f"Command: `{shlex.join(ctx.command)}`", ""]
+    out += ["## Reports per policy", ""]
+    for run, folder, replay in zip(ctx.runs, ctx.folders, ctx.replays, strict=True):
+        line = f"- {md_escape(run.label)}: [report]({folder}/report.md)"
+        if replay:
+            line += f", [replay]({folder}/replay.html)"
+        out.append(line)
     out += [
+        "",
         "## Totals per policy (mean per day)",
         "",
         markdown_table(ctx.totals, float_format="%.1f", formats=_TOTAL_FORMATS),
         "",
-        "Each policy's full report is in its folder (`<folder>/report.md`).",
-        "",
     ]
+    if "compare_orders.svg" in ctx.charts:
+        out += ["![Orders fulfilled per day by policy](compare_orders.svg)", ""]
     out += [
         f"## Paired difference versus {md_escape(ctx.base_label)}",
         "",
@@ -438,8 +510,9 @@ def _compare_md(ctx: _Context) -> str:
         out += [markdown_table(ctx.paired, float_format="%.1f"), ""]
     else:
         out += ["(Only one policy: nothing to compare.)", ""]
-    if ctx.chart is not None:
-        out += ["![Orders fulfilled by policy](compare_orders.png)", ""]
+    for name, (caption, _) in ctx.charts.items():
+        if name.startswith("compare_paired_"):
+            out += [f"![{md_escape(caption)}]({name})", ""]
     for what in ("fulfilled", "distance"):
         out += [
             f"## {SEED_TABLE_TITLES[what]}, all policies (Total per day)",
@@ -472,11 +545,20 @@ def _compare_html(ctx: _Context) -> str:
     body.append(f'<p class="note">{html.escape(ctx.crn_note())}</p>')
     if ctx.command:
         body.append(f"<p>Command: <code>{html.escape(shlex.join(ctx.command))}</code></p>")
+    body += ["<h2>Reports per policy</h2>", '<ul class="links">']
+    for run, folder, replay in zip(ctx.runs, ctx.folders, ctx.replays, strict=True):
+        href = html.escape(folder, quote=True)
+        item = f'<li>{html.escape(run.label)}: <a href="{href}/report.html">report</a>'
+        if replay:
+            item += f', <a href="{href}/replay.html">replay</a>'
+        body.append(item + "</li>")
     body += [
+        "</ul>",
         "<h2>Totals per policy (mean per day)</h2>",
         html_table(ctx.totals, float_format="%.1f", formats=_TOTAL_FORMATS),
-        "<p>Each policy's full report is <code>report.html</code> in its folder.</p>",
     ]
+    if "compare_orders.svg" in ctx.charts:
+        body.append(f'<figure class="chart">{ctx.charts["compare_orders.svg"][1]}</figure>')
     body += [
         f"<h2>Paired difference versus {html.escape(ctx.base_label)}</h2>",
         f'<p class="note">{html.escape(ctx.paired_note())}</p>',
@@ -485,8 +567,9 @@ def _compare_html(ctx: _Context) -> str:
         body.append(html_table(ctx.paired, float_format="%.1f"))
     else:
         body.append("<p>(Only one policy: nothing to compare.)</p>")
-    if ctx.chart is not None:
-        body.append(html_figure(ctx.chart, "Orders fulfilled by policy"))
+    for name, (_, svg) in ctx.charts.items():
+        if name.startswith("compare_paired_"):
+            body.append(f'<figure class="chart">{svg}</figure>')
     for what in ("fulfilled", "distance"):
         body += [
             f"<h2>{SEED_TABLE_TITLES[what]}, all policies (Total per day)</h2>",

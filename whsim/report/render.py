@@ -23,14 +23,23 @@ A run folder holds (every file written atomically, see :mod:`whsim.atomic`):
     Provenance: whsim and library versions, git commit, scenario, seeds,
     policy specs, command line, ``status`` (``complete``/``incomplete``),
     days finished, timestamps.
-``cumulative_orders.png``, ``per_robot.png``, ``day_<k>_summary.png``, ``congestion.png``
-    The plots (day summaries of day 1 and the last day; the congestion
-    heatmap summed over the days), unless ``plots=False``.
+``cumulative_orders.svg``, ``per_robot.svg``
+    The charts (:mod:`whsim.report.charts`), unless ``plots=False``.
+``heatmap_arrivals.png``, ``heatmap_visits.png``, ``congestion.png``
+    Floor heatmaps, means per day over every finished day
+    (:mod:`whsim.report.heatmaps`); the per-robot panels are in the HTML only.
 ``report.md``, ``report.html``
-    The readable report; the HTML file is self-contained (plots embedded as
-    data URIs, every user-provided string escaped). Both open with a warning
-    when a day ended in gridlock or its throughput collapsed
-    (:func:`gridlock_warnings`).
+    The readable report, with human column labels (the CSV files keep the
+    normative names); the HTML file is self-contained (charts inline,
+    heatmaps embedded as data URIs, every user-provided string escaped, wide
+    tables scroll inside their box) and links ``replay.html`` when the folder
+    has one. Both open with a warning when a day ended in gridlock or its
+    throughput collapsed (:func:`gridlock_warnings`).
+
+Writing is cheap by design (issue 14: a report costs at most 10 % of
+simulating its days): the figures are drawn once per write without
+matplotlib, and the CLI writes them only once per run, after the last day.
+``benchmarks/bench_report.py`` prints the split.
 
 A folder is consistent after any kill: :func:`write_run` fills a staging
 folder beside the target and commits it with one rename (see
@@ -44,6 +53,7 @@ check: the days of ``summary.csv`` and the seed tables are the days
 from __future__ import annotations
 
 import base64
+import functools
 import html
 import importlib.metadata
 import json
@@ -53,6 +63,7 @@ import platform
 import re
 import shlex
 import subprocess
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -63,15 +74,20 @@ import pandas as pd
 
 from whsim.atomic import (
     FolderLock,
-    atomic_write_bytes,
-    atomic_write_csv,
-    atomic_write_text,
     staged_folder,
 )
 from whsim.errors import WhsimError
 from whsim.metrics import gridlock_window
-from whsim.report import plots as _plots
-from whsim.report.tables import SEED_FLOAT_FORMAT, SEED_TABLE_TITLES, seed_table, summary_frame
+from whsim.report import charts as _charts
+from whsim.report.heatmaps import FloorMaps, floor_maps, heatmaps_html
+from whsim.report.tables import (
+    SEED_FLOAT_FORMAT,
+    SEED_TABLE_TITLES,
+    column_label,
+    labelled,
+    seed_table,
+    summary_frame,
+)
 
 if TYPE_CHECKING:
     from whsim.layout import Layout
@@ -95,6 +111,7 @@ __all__ = [
     "run_metadata",
     "run_title",
     "scenario_facts",
+    "summary_by_measure",
     "trace_stats",
     "write_run",
 ]
@@ -118,6 +135,9 @@ SUMMARY_FORMATS = {
     "decision_seconds": "%.3f",
 }
 """Float formats of summary columns in the reports (others use ``%.2f``)."""
+
+LABELLED_FORMATS = {column_label(k): v for k, v in SUMMARY_FORMATS.items()}
+""":data:`SUMMARY_FORMATS` keyed by the columns' report labels."""
 
 MAX_FROZEN_LISTED = 8
 """Frozen robots a gridlock warning names before it says how many more there are."""
@@ -198,33 +218,124 @@ def _write_run_files(
     fulfilled = seed_table(run, "fulfilled")
     summary = summary_frame(run)
     seed_csv = {"index": False, "float_format": SEED_FLOAT_FORMAT}
-    atomic_write_csv(out_dir / "distance.csv", distance, **seed_csv)
-    atomic_write_csv(out_dir / "orders.csv", fulfilled, **seed_csv)
-    atomic_write_csv(out_dir / "summary.csv", summary, index=False)
-    atomic_write_csv(out_dir / "orders_log.csv", run.orders_log(), index=False)
-    atomic_write_csv(out_dir / "robots.csv", run.robots_frame(), index=False)
+    stage_write_csv(out_dir / "distance.csv", distance, **seed_csv)
+    stage_write_csv(out_dir / "orders.csv", fulfilled, **seed_csv)
+    stage_write_csv(out_dir / "summary.csv", summary, index=False)
+    stage_write(out_dir / "orders_log.csv", orders_log_csv(run))
+    stage_write_csv(out_dir / "robots.csv", run.robots_frame(), index=False)
     # Wall-clock figures stay out of the tables above, which replay byte for byte.
-    atomic_write_csv(out_dir / "timings.csv", run.timings(), index=False)
+    stage_write_csv(out_dir / "timings.csv", run.timings(), index=False)
     for name, trace in run.traces().items():
-        atomic_write_csv(out_dir / f"{name}.csv", trace, index=False)
-    atomic_write_csv(out_dir / "throughput.csv", run.throughput_frame(), index=False)
-    atomic_write_csv(out_dir / "frozen.csv", run.frozen_frame(), index=False)
+        stage_write_csv(out_dir / f"{name}.csv", trace, index=False)
+    stage_write_csv(out_dir / "throughput.csv", run.throughput_frame(), index=False)
+    stage_write_csv(out_dir / "frozen.csv", run.frozen_frame(), index=False)
 
-    figures = _draw_figures(run, layout) if plots else []
-    for name, _, png in figures:
-        atomic_write_bytes(out_dir / name, png)
+    figures = _draw_figures(run, layout) if plots else Figures([], {}, None)
+    for name, _, data in figures.files:
+        stage_write(out_dir / name, data)
+    figures.replay = _carry_replay(run, previous, out_dir)
 
     facts = scenario_facts(run, layout)
     banner = banner_text(run, days_planned)
     warnings = gridlock_warnings(run)
-    parts = (run, banner, warnings, facts, distance, fulfilled, summary, figures, command)
-    atomic_write_text(out_dir / "report.md", _report_md(*parts))
-    atomic_write_text(out_dir / "report.html", _report_html(*parts))
+    # Turned once for both reports (it is the costliest table to format).
+    turned = summary_by_measure(summary)
+    parts = (run, banner, warnings, facts, distance, fulfilled, turned, figures, command)
+    stage_write(out_dir / "report.md", _report_md(*parts))
+    stage_write(out_dir / "report.html", _report_html(*parts))
     meta = run_metadata(
         run, command=command, seeds=seeds, previous=previous, days_planned=days_planned
     )
     meta["files"] = sorted({p.name for p in out_dir.iterdir() if p.is_file()} | {"run.json"})
-    atomic_write_text(out_dir / "run.json", _dumps(meta) + "\n")
+    stage_write(out_dir / "run.json", _dumps(meta) + "\n")
+
+
+def stage_write(path: Path, data: bytes | str) -> None:
+    """Write one file of a staging folder: a plain write, then fsync.
+
+    A staging folder is invisible until its commit (one rename, see
+    :mod:`whsim.atomic`), so a temporary file and a rename per file, and a
+    folder fsync per file, buy nothing there and cost a third of a
+    table-only write; the commit fsyncs the folder once. The file's fsync
+    stays: the commit must never publish a file whose bytes are not on disk.
+
+    Args:
+        path: A new file inside a staging folder.
+        data: Its content (text is written as UTF-8, no newline translation).
+    """
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    with open(path, "wb") as fh:
+        fh.write(raw)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def stage_write_csv(path: Path, df: pd.DataFrame, **to_csv_kwargs: Any) -> None:
+    """:func:`stage_write` of ``df.to_csv`` (``"\\n"`` line ends, as ``atomic_write_csv``)."""
+    to_csv_kwargs.setdefault("lineterminator", "\n")
+    stage_write(path, df.to_csv(None, **to_csv_kwargs))
+
+
+_DAY_CSV: OrderedDict[int, tuple[Any, str, tuple[str, ...]]] = OrderedDict()
+_DAY_CSV_MAX = 128
+
+
+def orders_log_csv(run: RunResult) -> str:
+    """``run.orders_log().to_csv(index=False)``, built from cached per-day chunks.
+
+    ``whsim run`` rewrites the folder after every day, and the order log is
+    its largest table: a finished day's rows never change, so each day is
+    turned into CSV text once (cached by the day object, a bounded LRU) and
+    the file is the header plus the days' chunks. When the days' column
+    types differ (then ``concat`` would convert a column and change its
+    text), the whole log is written by pandas as before.
+    """
+    from whsim.metrics import ORDER_LOG_COLUMNS
+
+    if not run.days:
+        return pd.DataFrame(columns=ORDER_LOG_COLUMNS).to_csv(index=False, lineterminator="\n")
+    chunks, kinds = [], set()
+    for day in run.days:
+        hit = _DAY_CSV.get(id(day))
+        if hit is None or hit[0] is not day:
+            frame = day.orders
+            text = frame.to_csv(index=False, header=False, lineterminator="\n")
+            hit = (day, text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
+            _DAY_CSV[id(day)] = hit
+            while len(_DAY_CSV) > _DAY_CSV_MAX:
+                _DAY_CSV.popitem(last=False)
+        _DAY_CSV.move_to_end(id(day))
+        chunks.append(hit[1])
+        kinds.add(hit[2])
+    if len(kinds) != 1:
+        return run.orders_log().to_csv(index=False, lineterminator="\n")
+    header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
+    return header + "".join(chunks)
+
+
+def _carry_replay(run: RunResult, previous: Path | None, out_dir: Path) -> bool:
+    """Keep the folder's ``replay.html`` across a rewrite of the same run; True if kept.
+
+    A rewrite replaces the whole folder, and ``whsim replay`` writes its
+    page into the folder afterwards; the page stays valid while the folder
+    holds the same policy on the same scenario (days already finished never
+    change), which is what ``run.json`` of the previous write says.
+    """
+    if previous is None:
+        return False
+    page = previous.parent / "replay.html"
+    if not page.is_file():
+        return False
+    try:
+        old = json.loads(previous.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    same = old.get("label") == run.label and old.get("scenario") == run.scenario.model_dump(
+        mode="json"
+    )
+    if same:
+        stage_write(out_dir / "replay.html", page.read_bytes())
+    return same
 
 
 REPORT_MARKERS = ("run.json", "compare.md")
@@ -296,36 +407,95 @@ def check_run_folder(folder: str | os.PathLike[str]) -> list[str]:
     return problems
 
 
-def _draw_figures(run: RunResult, layout: Layout) -> list[tuple[str, str, bytes]]:
-    """``(file name, caption, png)`` of each figure; none for a run with no day."""
+class Figures:
+    """What a run report draws: files beside it, inline charts, heatmaps.
+
+    Attributes:
+        files: ``(file name, caption, bytes)`` of each figure file.
+        charts: Inline SVG of each chart, by file name.
+        maps: The floor heatmaps (None without a finished day or plots).
+        replay: Whether the folder holds a ``replay.html`` to link.
+    """
+
+    def __init__(
+        self,
+        files: list[tuple[str, str, bytes]],
+        charts: dict[str, str],
+        maps: FloorMaps | None,
+    ) -> None:
+        self.files = files
+        self.charts = charts
+        self.maps = maps
+        self.replay = False
+
+
+def _draw_figures(run: RunResult, layout: Layout) -> Figures:
+    """The charts and heatmaps of ``run``; none for a run with no day."""
     if not run.days:
-        return []
-    figs = [
-        (
-            "cumulative_orders.png",
-            "Orders fulfilled over the day",
-            _plots.cumulative_orders_png(run),
-        ),
+        return Figures([], {}, None)
+    step_h = float(run.scenario.step_seconds) / 3600.0
+    series = []
+    for day in run.days:
+        t = np.sort(day.orders["dropoff"].dropna().to_numpy(dtype=float)) * step_h
+        end = day.horizon * step_h
+        x = np.concatenate([[0.0], t, [end]])
+        y = np.concatenate([[0], np.arange(1, len(t) + 1), [len(t)]]).astype(float)
+        series.append((f"Day {day.day}", x, y))
+    cumulative = _charts.step_chart(
+        series,
+        title=f"Orders fulfilled over the day: {run.label}",
+        xlabel="Hour of the day",
+        ylabel="Orders fulfilled (cumulative)",
+    )
+    names = [f"Robot {i + 1}" for i in range(run.robots)]
+    per_robot = []
+    for what, ylabel, colour in (
+        ("fulfilled", "Orders fulfilled per day", _charts.PALETTE[0]),
+        ("distance", "Distance per day (moves)", _charts.PALETTE[1]),
+    ):
+        data = np.array([getattr(d, what) for d in run.days], dtype=float)
+        err = data.std(axis=0, ddof=1).tolist() if len(data) > 1 else None
+        per_robot.append(
+            _charts.bar_chart(
+                names,
+                data.mean(axis=0).tolist(),
+                err,
+                title=f"{ylabel}, mean over {len(data)} day(s)",
+                xlabel="Robot",
+                ylabel=ylabel,
+                colour=colour,
+                width=480,
+            )
+        )
+    per_robot_svg = _side_by_side(per_robot)
+    charts = {"cumulative_orders.svg": cumulative, "per_robot.svg": per_robot_svg}
+    files = [
+        ("cumulative_orders.svg", "Orders fulfilled over the day", cumulative.encode()),
+        ("per_robot.svg", "Per robot, mean over days", per_robot_svg.encode()),
     ]
-    for i in sorted({0, len(run.days) - 1}):
-        day = run.days[i]
-        figs.append(
-            (
-                f"day_{day.day}_summary.png",
-                f"Summary of Day {day.day}",
-                _plots.day_summary_png(run, day, layout),
-            )
-        )
-    if _plots.has_congestion(run, layout):
-        figs.append(
-            (
-                "congestion.png",
-                "Congestion: blocked steps per cell",
-                _plots.congestion_png(run, layout),
-            )
-        )
-    figs.append(("per_robot.png", "Per robot, mean over days", _plots.per_robot_bars_png(run)))
-    return figs
+    maps = floor_maps(run, layout)
+    if maps is not None:
+        files += [(f"{h.key}.png", h.title, h.png) for h in maps.fleet]
+    return Figures(files, charts, maps)
+
+
+def _side_by_side(svgs: list[str]) -> str:
+    """Standalone SVG charts placed left to right in one SVG (one file for Markdown)."""
+    sizes = [tuple(map(float, _VIEWBOX.search(x).groups())) for x in svgs]  # type: ignore[union-attr]
+    parts, x = [], 0.0
+    for svg, (w, _) in zip(svgs, sizes, strict=True):
+        parts.append(svg.replace(_SVG_OPEN, f'<svg x="{x:.0f}"', 1))
+        x += w
+    height = max(h for _, h in sizes)
+    return (
+        f'{_SVG_OPEN} viewBox="0 0 {x:.0f} {height:.0f}" width="{x:.0f}" height="{height:.0f}">'
+        + "".join(parts)
+        + "</svg>"
+    )
+
+
+_SVG_OPEN = '<svg xmlns="http://www.w3.org/2000/svg" class="chart"'
+_VIEWBOX = re.compile(r'viewBox="0 0 (\S+) (\S+)"')
 
 
 # ----------------------------------------------------------------- metadata
@@ -379,7 +549,16 @@ def run_metadata(
 
 
 def git_sha(cwd: str | os.PathLike[str] | None = None) -> str | None:
-    """``git rev-parse HEAD`` of the repository holding ``cwd``, or None."""
+    """``git rev-parse HEAD`` of the repository holding ``cwd``, or None.
+
+    Asked once per process and folder: the code a process runs does not
+    change under it, and the subprocess is the bulk of a table-only write.
+    """
+    return _git_sha(os.fspath(cwd) if cwd is not None else os.getcwd())
+
+
+@functools.lru_cache(maxsize=8)
+def _git_sha(cwd: str) -> str | None:
     try:
         out = subprocess.run(
             ["git", "rev-parse", "HEAD"],
@@ -398,8 +577,14 @@ def git_sha(cwd: str | os.PathLike[str] | None = None) -> str | None:
 def library_versions() -> dict[str, str]:
     """Python's version and those of :data:`LIBRARIES` that are installed.
 
-    Read from package metadata, so recording torch's version does not import it.
+    Read from package metadata, so recording torch's version does not import it;
+    read once per process (the metadata scan costs more than the tables).
     """
+    return dict(_library_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _library_versions() -> dict[str, str]:
     versions = {"python": platform.python_version()}
     for name in LIBRARIES:
         v = _dist_version(name)
@@ -408,6 +593,7 @@ def library_versions() -> dict[str, str]:
     return versions
 
 
+@functools.lru_cache(maxsize=32)
 def _dist_version(name: str) -> str | None:
     try:
         return importlib.metadata.version(name)
@@ -612,6 +798,10 @@ def _cell_text(value: Any, fmt: str) -> str:
     return str(value)
 
 
+_NUMBER_TEXT = re.compile(r"-?\d[\d,]*(\.\d+)?%?")
+"""A preformatted number (``12``, ``-3.25``, ``0.4%``): right-aligned like numbers."""
+
+
 def _table_cells(
     df: pd.DataFrame, float_format: str, formats: Mapping[str, str] | None
 ) -> tuple[list[str], list[list[tuple[str, bool]]]]:
@@ -624,6 +814,7 @@ def _table_cells(
             numeric = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
                 v, (bool, np.bool_)
             )
+            numeric = numeric or (isinstance(v, str) and _NUMBER_TEXT.fullmatch(v) is not None)
             cells.append((_cell_text(v, formats.get(str(col), float_format)), numeric))
         body.append(cells)
     return header, body
@@ -677,7 +868,8 @@ def html_table(
         caption: Optional caption (escaped).
     """
     header, body = _table_cells(df, float_format, formats)
-    out = ["<table>"]
+    # The box scrolls, not the page: a table wider than the page stays inside it.
+    out = ['<div class="table-wrap"><table>']
     if caption:
         out.append(f"<caption>{html.escape(caption)}</caption>")
     out.append(
@@ -693,7 +885,7 @@ def html_table(
             )
             + "</tr>"
         )
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")
     return "\n".join(out)
 
 
@@ -704,6 +896,22 @@ def _facts_frame(facts: Iterable[tuple[str, str]]) -> pd.DataFrame:
 HTML_STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2rem auto;
        max-width: 1100px; padding: 0 1rem; color: #222; line-height: 1.45; }
+.table-wrap { max-width: 100%; overflow-x: auto; }
+.table-wrap table { margin: 0.4rem 0 0.8rem; }
+svg.chart { max-width: 100%; height: auto; display: block; }
+figure.chart { margin: 1rem 0; }
+.heat-grid { display: grid; gap: 0.8rem; margin: 0.6rem 0 1rem; }
+.heat-grid.fleet { grid-template-columns: repeat(auto-fill, minmax(320px, 1fr)); }
+.heat-grid.robots { grid-template-columns: repeat(auto-fill, minmax(170px, 1fr)); }
+.heat-grid figure { margin: 0; }
+img.heat { width: 100%; height: auto; image-rendering: pixelated; border: 1px solid #ccc;
+           cursor: crosshair; }
+.cbar { display: flex; align-items: center; gap: 0.4rem; font-size: 0.8rem; color: #444;
+        max-width: 360px; }
+.cbar .ramp { flex: 1; height: 0.7rem; border: 1px solid #bbb; }
+.heat-tip { position: fixed; display: none; background: #222; color: #fff; font-size: 0.8rem;
+            padding: 0.15rem 0.4rem; border-radius: 3px; pointer-events: none; z-index: 10; }
+.links a { font-weight: 600; }
 h1 { font-size: 1.6rem; } h2 { margin-top: 2rem; border-bottom: 1px solid #ddd; }
 table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.92rem; }
 th, td { border: 1px solid #ccc; padding: 0.25rem 0.6rem; text-align: left; }
@@ -722,6 +930,7 @@ def html_page(title: str, body: Iterable[str]) -> str:
     """A complete HTML document; ``title`` is escaped, ``body`` parts are raw HTML."""
     return (
         '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
         f"<title>{html.escape(title)}</title>\n<style>{HTML_STYLE}</style>\n</head>\n<body>\n"
         + "\n".join(body)
         + "\n</body>\n</html>\n"
@@ -780,13 +989,53 @@ HOW_TO_READ = (
     "uses seed child k, so day k of another policy on this scenario saw the same arrivals. "
     "Total sums the robots; Average is the mean over the finished days. Waits and lead "
     "times in the summary are in steps of {step:g} s; utilisation is the share of robot "
-    "steps with an order assigned or carried. In the day summaries brighter cells saw more "
-    "arrivals or visits, grey cells are blocked and red squares are entrances. The congestion "
+    "steps with an order assigned or carried. The heatmaps are means per day over every "
+    "finished day: brighter cells saw more arrivals or visits, grey cells are blocked and "
+    "red outlines are entrances; every robot panel shares one colour scale. The congestion "
     "map counts, per cell, the steps robots standing there asked to move and could not. "
-    "frozen_end counts the robots with work that did not move in the last gridlock_window "
-    "steps of the day (frozen.csv names them), and throughput_min_hour the orders fulfilled "
-    "in the day's worst whole hour (throughput.csv has every hour)."
+    "Robots frozen at end counts the robots with work that did not move in the last "
+    "gridlock_window steps of the day (frozen.csv names them), and Orders in worst hour "
+    "the orders fulfilled in the day's worst whole hour (throughput.csv has every hour). "
+    "The CSV files beside this report hold the same tables under their normative column "
+    "names (summary.csv: orders_fulfilled, distance_total, ...)."
 )
+
+
+def summary_by_measure(summary: pd.DataFrame) -> pd.DataFrame:
+    """The summary turned for reading: one row per measure, one column per day.
+
+    Fifteen-odd measures across and a handful of days down make a table far
+    wider than a page; turned, it is as wide as the days. Rows carry the
+    measures' report labels (:func:`~whsim.report.tables.column_label`) and
+    values are preformatted with :data:`SUMMARY_FORMATS`; a ``Mean`` column
+    follows the days when there are several.
+
+    Args:
+        summary: A :func:`~whsim.report.tables.summary_frame`.
+    """
+    if summary.empty:
+        return labelled(summary)
+    days = [f"Day {int(d)}" for d in summary["day"]]
+    several = len(days) > 1
+    rows = []
+    for col in summary.columns:
+        if col == "day":
+            continue
+        fmt = SUMMARY_FORMATS.get(str(col), "%.2f")
+        values = summary[col].tolist()
+        row = {"Measure": column_label(str(col))}
+        row.update({d: _cell_text(v, fmt) for d, v in zip(days, values, strict=True)})
+        if several:
+            numeric = pd.to_numeric(summary[col], errors="coerce")
+            row["Mean"] = _cell_text(float(numeric.mean()), fmt) if numeric.notna().any() else ""
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["Measure", *days, *(["Mean"] if several else [])])
+
+
+def _links_md(figures: Figures) -> list[str]:
+    if figures.replay:
+        return ["Replay of the day, animated: [replay.html](replay.html)", ""]
+    return []
 
 
 def _report_md(
@@ -797,7 +1046,7 @@ def _report_md(
     distance: pd.DataFrame,
     fulfilled: pd.DataFrame,
     summary: pd.DataFrame,
-    figures: list[tuple[str, str, bytes]],
+    figures: Figures,
     command: Sequence[str] | None,
 ) -> str:
     out = [f"# {md_escape(run_title(run))}", ""]
@@ -808,6 +1057,7 @@ def _report_md(
     desc = getattr(run.scenario, "description", None)
     if desc:
         out += [md_escape(str(desc).strip()), ""]
+    out += _links_md(figures)
     out += ["## Scenario", "", markdown_table(_facts_frame(facts)), ""]
     if command:
         out += [f"Command: `{shlex.join(command)}`", ""]
@@ -818,12 +1068,12 @@ def _report_md(
             markdown_table(table, float_format=SEED_FLOAT_FORMAT),
             "",
         ]
-    out += ["## Summary per day", "", markdown_table(summary, formats=SUMMARY_FORMATS), ""]
+    out += ["## Summary per day", "", markdown_table(summary), ""]
     if run.days:
         out += [
             "## Timing (this machine, not reproducible)",
             "",
-            markdown_table(run.timings(), formats=SUMMARY_FORMATS),
+            markdown_table(labelled(run.timings()), formats=LABELLED_FORMATS),
             "",
         ]
     for name, stats in trace_stats(run).items():
@@ -833,12 +1083,25 @@ def _report_md(
             markdown_table(stats),
             "",
         ]
-    if figures:
+    if figures.files:
         out += ["## Plots", ""]
-        for name, caption, _ in figures:
-            out += [f"![{caption}]({name})", ""]
+        if figures.maps is not None:
+            out += [
+                f"Heatmaps: {md_escape(figures.maps.days_text())}; the per-robot panels "
+                "(one colour scale for all robots) are in report.html.",
+                "",
+            ]
+        for name, caption, _ in figures.files:
+            out += [f"![{md_escape(caption)}]({name})", ""]
     out += ["## How to read", "", HOW_TO_READ.format(step=float(run.scenario.step_seconds)), ""]
     return "\n".join(out)
+
+
+def html_links(figures: Figures) -> str:
+    """The run page's link to its replay, when the folder has one."""
+    if not figures.replay:
+        return ""
+    return '<p class="links">Replay of the day, animated: <a href="replay.html">replay.html</a></p>'
 
 
 def _report_html(
@@ -849,7 +1112,7 @@ def _report_html(
     distance: pd.DataFrame,
     fulfilled: pd.DataFrame,
     summary: pd.DataFrame,
-    figures: list[tuple[str, str, bytes]],
+    figures: Figures,
     command: Sequence[str] | None,
 ) -> str:
     body = []
@@ -859,6 +1122,7 @@ def _report_html(
         body.append(f'<div class="banner alert">Warning: {html.escape(line)}</div>')
     body.append(f"<h1>{html.escape(run_title(run))}</h1>")
     body.append(html_paragraphs(getattr(run.scenario, "description", None), "description"))
+    body.append(html_links(figures))
     body += ["<h2>Scenario</h2>", html_table(_facts_frame(facts))]
     if command:
         body.append(f"<p>Command: <code>{html.escape(shlex.join(command))}</code></p>")
@@ -867,22 +1131,28 @@ def _report_html(
             f"<h2>{html.escape(SEED_TABLE_TITLES[what])}, {html.escape(run.label)}</h2>",
             html_table(table, float_format=SEED_FLOAT_FORMAT),
         ]
-    body += ["<h2>Summary per day</h2>", html_table(summary, formats=SUMMARY_FORMATS)]
+    body += ["<h2>Summary per day</h2>", html_table(summary)]
     if run.days:
         body += [
             "<h2>Timing (this machine, not reproducible)</h2>",
-            html_table(run.timings(), formats=SUMMARY_FORMATS),
+            html_table(labelled(run.timings()), formats=LABELLED_FORMATS),
         ]
     for name, stats in trace_stats(run).items():
         body += [
             f"<h2>{html.escape(name)} ({html.escape(name)}.csv)</h2>",
             html_table(stats),
         ]
-    if figures:
+    if figures.charts:
         body.append("<h2>Plots</h2>")
-        body += [html_figure(png, caption) for _, caption, png in figures]
+        body += [f'<figure class="chart">{svg}</figure>' for svg in figures.charts.values()]
+    if figures.maps is not None:
+        body += ["<h2>Heatmaps</h2>", heatmaps_html(figures.maps, _data_uri)]
     body += [
         "<h2>How to read</h2>",
         html_paragraphs(HOW_TO_READ.format(step=float(run.scenario.step_seconds)), "note"),
     ]
     return html_page(run_title(run), body)
+
+
+def _data_uri(png: bytes) -> str:
+    return "data:image/png;base64," + base64.b64encode(png).decode("ascii")

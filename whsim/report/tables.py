@@ -23,6 +23,8 @@ if TYPE_CHECKING:
 __all__ = [
     "SEED_FLOAT_FORMAT",
     "SEED_TABLE_TITLES",
+    "column_label",
+    "labelled",
     "paired_difference",
     "seed_table",
     "seed_table_csv",
@@ -36,6 +38,47 @@ SEED_TABLE_TITLES = {"distance": "Distance Travelled", "fulfilled": "Orders Fulf
 """The seed's caption of each :func:`seed_table`."""
 
 SeedWhat = Literal["distance", "fulfilled"]
+
+COLUMN_LABELS = {
+    "day": "Day",
+    "orders_arrived": "Orders arrived",
+    "orders_fulfilled": "Orders fulfilled",
+    "orders_lost": "Orders lost",
+    "orders_waiting_end": "Waiting at end",
+    "orders_carried_end": "Carried at end",
+    "distance_total": "Distance (moves)",
+    "wait_mean": "Wait, mean (steps)",
+    "wait_p95": "Wait, p95 (steps)",
+    "lead_time_mean": "Lead time, mean (steps)",
+    "utilisation": "Utilisation",
+    "blocked_steps": "Blocked steps",
+    "stalls": "Stalls",
+    "ticks": "Fleet ticks",
+    "orders_bound": "Upper bound on orders",
+    "frozen_end": "Robots frozen at end",
+    "throughput_min_hour": "Orders in worst hour",
+    "wall_seconds": "Wall time (s)",
+    "decision_seconds": "Decision time (s)",
+    "decision_ms_per_tick": "Decision time per tick (ms)",
+}
+"""Human labels of the normative column names, for the rendered reports only.
+
+The CSV files keep the normative names (``orders_fulfilled``): scripts and
+the golden tables read those; people read the labels.
+"""
+
+
+def column_label(name: str) -> str:
+    """The report label of a column: :data:`COLUMN_LABELS`, else ``snake_case`` spelt out."""
+    if name in COLUMN_LABELS:
+        return COLUMN_LABELS[name]
+    text = str(name).replace("_", " ").strip()
+    return text[:1].upper() + text[1:]
+
+
+def labelled(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with :func:`column_label` headers (a copy; values unchanged)."""
+    return df.rename(columns={c: column_label(str(c)) for c in df.columns})
 
 
 def seed_table(run: RunResult, what: SeedWhat) -> pd.DataFrame:
