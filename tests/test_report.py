@@ -390,3 +390,45 @@ def test_terminal_tables(two_days: RunResult) -> None:
     print_compare([two_days, other], console)
     text = buf.getvalue()
     assert "asnas-swap[x]" in text and "Paired difference versus asnas" in text
+
+
+@pytest.mark.parametrize("width", [60, 80, 200])
+def test_compare_in_the_terminal_never_cuts_a_policy_label(two_days: RunResult, width) -> None:
+    labels = ["asnas", "asnas-swap", "asnas-swap:chaining=true", "asnas-swap:chaining=false"]
+    runs = [fake_run(two_days.days, label=label) for label in labels]
+    buf = io.StringIO()
+    print_compare(runs, Console(file=buf, width=width))
+    text = buf.getvalue()
+    assert "\u2026" not in text  # no ellipsis anywhere
+    lines = text.splitlines()
+    assert max(len(line.rstrip()) for line in lines) <= width
+    tail = text[text.index("Totals per policy") - 400 :]
+    for label in labels:
+        # Each label whole on one line: in the table, or in the legend of keys.
+        assert any(label in line for line in tail.splitlines()), label
+    if width < 200:
+        assert "P3  asnas-swap:chaining=true" in text  # keyed, with the legend above
+
+
+def test_order_log_csv_from_day_chunks_matches_pandas(two_days: RunResult) -> None:
+    from whsim.report.render import orders_log_csv
+
+    want = two_days.orders_log().to_csv(index=False, lineterminator="\n")
+    assert orders_log_csv(two_days) == want
+    assert orders_log_csv(two_days) == want  # from the cache
+    # A day whose columns have other types: the whole log goes through pandas.
+    odd = fake_day(3, [5, 6], [1, 1])
+    odd.orders["robot"] = odd.orders["robot"].astype(float)
+    mixed = fake_run([*two_days.days, odd])
+    assert orders_log_csv(mixed) == mixed.orders_log().to_csv(index=False, lineterminator="\n")
+    assert orders_log_csv(fake_run([])) == ",".join(ORDER_LOG_COLUMNS) + "\n"
+
+
+def test_summary_is_turned_and_labelled_in_the_reports(tmp_path: Path, two_days: RunResult) -> None:
+    out = write_run(two_days, tmp_path / "r", plots=False)
+    md = (out / "report.md").read_text()
+    section = md.split("## Summary per day", 1)[1].split("##", 1)[0]
+    assert "| Measure | Day 1 | Day 2 | Mean |" in section
+    assert "| Orders fulfilled |" in section and "orders_fulfilled" not in section
+    # The CSV keeps the normative names.
+    assert (out / "summary.csv").read_text().startswith(",".join(SUMMARY_COLUMNS))

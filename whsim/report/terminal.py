@@ -2,6 +2,12 @@
 
 Colours follow the console (none when the output is not a terminal), and so
 does box drawing: a pipe, a file or CI gets plain ASCII rules.
+
+Policy labels are never cut: a table of policies too wide for the console
+names them by short keys (``P1``, ``P2``, ...) and prints the legend of full
+labels above it, and a cell that still does not fit folds onto the next line
+instead of ending in an ellipsis (``asnas-…`` cannot be told from another
+``asnas-…``).
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ if TYPE_CHECKING:
 
     from whsim.metrics import RunResult
 
-__all__ = ["print_compare", "print_run", "seed_rich_table"]
+__all__ = ["keyed_labels", "print_compare", "print_run", "seed_rich_table"]
 
 
 def _num(value: object, fmt: str = "{:.1f}") -> str:
@@ -46,7 +52,8 @@ def _frame_table(
     formats = formats or {}
     table = Table(title=Text(title), title_justify="left")
     for i, col in enumerate(df.columns):
-        table.add_column(Text(str(col)), justify="left" if i == 0 else "right")
+        # Fold, never ellipsize: a cut label or header reads as another one.
+        table.add_column(Text(str(col)), justify="left" if i == 0 else "right", overflow="fold")
     n = len(df)
     for k, row in enumerate(df.itertuples(index=False, name=None)):
         cells = []
@@ -91,6 +98,36 @@ def seed_rich_table(run: RunResult, what: str, width: int | None = None) -> Tabl
     )
 
 
+def keyed_labels(
+    tables: Sequence[pd.DataFrame], width: int | None, column: str = "Policy"
+) -> tuple[list[pd.DataFrame], list[str]]:
+    """The tables with their labels replaced by ``P1``, ``P2``, ... if one is too wide.
+
+    One key per label across all the tables (``P2`` names the same policy
+    in each), numbered in order of first appearance.
+
+    Args:
+        tables: Tables with one label column each.
+        width: The console width (None: never replace).
+        column: The label column.
+
+    Returns:
+        The tables to print and the legend lines (``P1  full label``; empty
+        when every table fits as it is).
+    """
+    tables = list(tables)
+    if width is None or all(_width(df) <= width for df in tables):
+        return tables, []
+    labels = list(dict.fromkeys(str(v) for df in tables for v in df[column]))
+    keys = {label: f"P{i + 1}" for i, label in enumerate(labels)}
+    out = []
+    for df in tables:
+        df = df.copy()
+        df[column] = [keys[str(v)] for v in df[column]]
+        out.append(df)
+    return out, [f"{keys[label]}  {label}" for label in labels]
+
+
 def _show(console: Console, table: Table) -> None:
     if not console.is_terminal:
         table.box = box.ASCII
@@ -132,45 +169,37 @@ def print_compare(
     if not runs:
         return
     totals = totals_frame(runs).rename(columns=_SHORT)
-    totals = totals[
-        ["Policy", "Days", "Fulfilled", "Distance", "Lost", "Wait", "Util.", "Blocked", "Stalls"]
-    ]
-    _show(
-        console,
-        _frame_table(
-            totals,
-            "Totals per policy (mean per day)",
-            {
-                "Days": "{:d}",
-                "Util.": "{:.3f}",
-                "Wait": "{:.2f}",
-                "Blocked": "{:.0f}",
-                "Stalls": "{:.0f}",
-            },
-        ),
-    )
+    columns = ["Policy", "Days", "Fulfilled", "Distance", "Lost", "Wait", "Util.", "Blocked"]
+    title = "Totals per policy (mean per day)"
+    if totals["Days"].nunique() == 1:
+        # One day count for all: say it once in the title, and the table fits 80 columns.
+        title = f"Totals per policy (mean per day over {int(totals['Days'].iloc[0])} days)"
+        columns.remove("Days")
+    totals = totals[[*columns, "Stalls"]]
     paired = paired_frame(runs, baseline)
-    if len(paired):
-        short = pd.DataFrame(
-            {
-                "Policy": paired["Policy"],
-                "Measure": paired["Measure"],
-                "Difference": paired["Mean difference"],
-                "95% interval": [
-                    "" if math.isnan(lo) else f"[{lo:.1f}, {hi:.1f}]"
-                    for lo, hi in zip(paired["95% low"], paired["95% high"], strict=True)
-                ],
-                "Days": paired["Days"],
-            }
-        )
-        _show(
-            console,
-            _frame_table(
-                short,
-                f"Paired difference versus {runs[baseline].label} (policy - baseline, per day)",
-                {"Days": "{:d}"},
-            ),
-        )
+    short = pd.DataFrame(
+        {
+            "Policy": paired["Policy"],
+            "Measure": paired["Measure"],
+            "Difference": paired["Mean difference"],
+            "95% interval": [
+                "" if math.isnan(lo) else f"[{lo:.1f}, {hi:.1f}]"
+                for lo, hi in zip(paired["95% low"], paired["95% high"], strict=True)
+            ],
+            "Days": paired["Days"],
+        }
+    )
+    (totals, short), legend = keyed_labels([totals, short], console.width)
+    if legend:
+        console.print(Text("Policies (the tables below name them by key):"))
+        for line in legend:
+            console.print(Text(f"  {line}"))
+    formats = {"Days": "{:d}", "Util.": "{:.3f}", "Wait": "{:.2f}"}
+    formats |= {"Blocked": "{:.0f}", "Stalls": "{:.0f}"}
+    _show(console, _frame_table(totals, title, formats))
+    if len(short):
+        title = f"Paired difference versus {runs[baseline].label} (policy - baseline, per day)"
+        _show(console, _frame_table(short, title, {"Days": "{:d}"}))
 
 
 _SHORT = {
