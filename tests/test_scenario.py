@@ -24,6 +24,7 @@ SHIPPED = [
     "aisles",
     "aisles-one-lane",
     "default",
+    "orders-from-csv",
     "pick-station",
     "seed-replica",
     "seed-replica-congested",
@@ -84,9 +85,13 @@ def test_every_shipped_scenario_loads_and_builds(name: str) -> None:
     assert scenario.name == name  # a shipped scenario's file name is its name
     layout = scenario.build_layout()
     assert layout is scenario.build_layout()  # cached
-    counts = scenario.class_cell_counts(layout)
-    assert counts is not None and 0 < sum(counts) <= len(scenario.demand_cells(layout))
-    assert all(count > 0 for count in counts)
+    if scenario.demand.source is not None:  # orders from a file: no drawn classes
+        assert scenario.class_cell_counts(layout) is None
+        assert len(scenario.order_book().days) >= scenario.days
+    else:
+        counts = scenario.class_cell_counts(layout)
+        assert counts is not None and 0 < sum(counts) <= len(scenario.demand_cells(layout))
+        assert all(count > 0 for count in counts)
     assert scenario.to_yaml_dict()["name"] == name
 
 

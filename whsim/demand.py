@@ -46,11 +46,14 @@ class Arrivals:
         times: Arrival times in steps (floats in ``[0, horizon)``).
         cells: The cell each order arrives at.
         classes: The demand class index of each order.
+        dropped: Orders of an order file that arrive at or past the horizon
+            and were left out (always 0 for drawn arrivals).
     """
 
     times: np.ndarray
     cells: np.ndarray
     classes: np.ndarray
+    dropped: int = 0
 
     def __len__(self) -> int:
         return len(self.times)
@@ -171,8 +174,12 @@ def day_demand(
 
     The same for every policy (common random numbers): it depends only on
     the scenario and the day's seed. Bounds and sweeps call this without
-    running the day.
+    running the day. With ``demand.source`` the day is the order file's day
+    ``day`` (:mod:`whsim.orders`), read once per scenario, and nothing is drawn.
     """
+    if scenario.demand.source is not None:
+        book = scenario.order_book()
+        return book.day_demand(day, int(scenario.horizon), float(scenario.step_seconds))
     streams = streams or day_streams(scenario.seed, day)
     layout = scenario.build_layout()
     explicit = scenario.explicit_class_cells(layout)

@@ -291,6 +291,9 @@ class DayEngine:
             extra["pick_station_mean_handling_steps"] = (
                 float(self.handling.mean()) if len(self.handling) else 0.0
             )
+        if self.scenario.demand.source is not None:
+            # An order file's orders past the horizon never arrive: say how many.
+            extra["orders_dropped_past_horizon"] = int(self.arrivals.dropped)
         timing_extra: dict = {}
         traces: dict = {}
         # A dispatcher may report figures of its own (see policies.base.Dispatcher).
@@ -337,7 +340,7 @@ class DayEngine:
         """One row per arrival so far (columns :data:`~whsim.metrics.ORDER_LOG_COLUMNS`)."""
         t = self.world.order_table()
         coords = self.layout.coords[t["cell"]]
-        names = np.array([c.name for c in self.scenario.demand.classes], dtype=object)
+        names = np.array(self.scenario.class_names(), dtype=object)
         df = pd.DataFrame(
             {
                 "day": self.day,

@@ -362,7 +362,7 @@ def recording_of(engine: Any, recorder: Recorder, result: DayResult) -> DayRecor
         "n_cells": int(layout.n_cells),
         "entrances": [int(c) for c in layout.entrances],
         "stations": [int(c) for c in stations],
-        "classes": [c.name for c in scenario.demand.classes],
+        "classes": scenario.class_names(),
         "class_cells": [np.asarray(c, dtype=np.int64).tolist() for c in engine.class_cells],
         "robots": int(engine.world.n_robots),
         "humans": len(recorder.humans.initial),

@@ -118,7 +118,10 @@ def _build_and_check(sc: Any) -> tuple[Layout | None, list[Problem]]:
         except LayoutError as exc:
             return None, [_at(("layout", "map"), str(exc))]
     problems = (
-        _crowd_problems(sc, layout) + _demand_problems(sc, layout) + _station_problems(sc, layout)
+        _crowd_problems(sc, layout)
+        + _demand_problems(sc, layout)
+        + _station_problems(sc, layout)
+        + _location_problems(sc, layout)
     )
     # Reachability needs valid start and demand cells, so it comes last.
     return layout, problems or _reach_problems(sc, layout)
@@ -293,8 +296,42 @@ def _crowd_problems(sc: Any, layout: Layout) -> list[Problem]:
     return problems
 
 
+def _location_problems(sc: Any, layout: Layout) -> list[Problem]:
+    """``layout.locations`` that are not storage cells (free, not an entrance)."""
+    names = sc.layout.locations or {}
+    rows, cols = layout.free.shape
+    problems: list[Problem] = []
+    for name, (r, c) in names.items():
+        where: Where = ("layout", "locations", name)
+        if not (0 <= r < rows and 0 <= c < cols):
+            message = (
+                f"is outside the {rows} x {cols} grid (rows 0-{rows - 1}, columns 0-{cols - 1})"
+            )
+        elif not layout.free[r, c]:
+            message = "is a blocked cell (shelf or wall)"
+        elif layout.is_entrance[layout.cell_at(r, c)]:
+            message = "is an entrance; a location is a storage cell that receives orders"
+        else:
+            continue
+        problems.append(_at(where, message, [r, c]))
+    return problems
+
+
+def _source_problems(sc: Any) -> list[Problem]:
+    """A ``demand.source`` that is not a file (its rows are checked when it is read)."""
+    path = sc.source_path()
+    if path is None or path.is_file():
+        return []
+    message = (
+        f"is not a file ({path} does not exist); the path is relative to the scenario's folder"
+    )
+    return [_at(("demand", "source"), message, sc.demand.source)]
+
+
 def _demand_problems(sc: Any, layout: Layout) -> list[Problem]:
     """Explicit class cells that cannot receive orders; counts that do not fit."""
+    if sc.demand.source is not None:
+        return _source_problems(sc)
     demand = sc.demand_cells(layout)
     n = len(demand)
     if n == 0:

@@ -305,7 +305,23 @@ def parse_scenario(
     problems += _format(_policy_problems(scenario), source, lines)
     if problems:
         raise ScenarioError(problems)
+    if scenario.demand.source is not None:
+        scenario.order_book()  # its rows' problems, at their lines in the file
+        _check_file_days(scenario, "")
     return scenario
+
+
+def _check_file_days(scenario: Scenario, override: str) -> None:
+    """``days`` must not pass the order file's days: a day without orders is no day of the file."""
+    have = len(scenario.order_book().days)
+    if scenario.days <= have:
+        return
+    message = (
+        f"must be <= {have}, the days of orders in {scenario.demand.source}, got {scenario.days}"
+    )
+    if override:
+        raise ScenarioError(f"{scenario.source}: days{override}: {message}")
+    raise ScenarioError(_format([(("days",), message)], scenario.source, scenario._lines))
 
 
 def load_scenario(
@@ -351,8 +367,10 @@ def load_scenario(
             [f"{shown}: {_dotted(w)} (override): {m}" for w, m in problems]
         ) from None
     # Only seed, horizon and days changed: the checked layout and lines still hold.
-    for attr in ("_source", "_base_dir", "_lines", "_layout"):
+    for attr in ("_source", "_base_dir", "_lines", "_layout", "_orders"):
         setattr(changed, attr, getattr(scenario, attr))
+    if changed.demand.source is not None:
+        _check_file_days(changed, " (override)")
     return changed
 
 

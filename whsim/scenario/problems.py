@@ -56,6 +56,12 @@ MAX_STEP_SECONDS = 86_400.0
 """Seconds a step stands for."""
 MAX_SEED = 2**64 - 1
 """The largest root seed."""
+MAX_ORDER_FILE_BYTES = 256 << 20
+"""Bytes of a ``demand.source`` order file (CSV or Parquet)."""
+MAX_ORDER_ROWS = 2_000_000
+"""Orders in a ``demand.source`` file, all days together."""
+MAX_LOCATIONS = 100_000
+"""Names in ``layout.locations``."""
 MAX_SHOWN_CELLS = 10
 """Cells a message lists before ``and N more``."""
 

@@ -20,8 +20,10 @@ from pydantic import (
     Discriminator,
     Field,
     PrivateAttr,
+    SerializerFunctionWrapHandler,
     Tag,
     field_validator,
+    model_serializer,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
@@ -38,6 +40,7 @@ from whsim.scenario.problems import (
     MAX_GRID_CELLS,
     MAX_HORIZON,
     MAX_HUMANS,
+    MAX_LOCATIONS,
     MAX_ORDERS_PER_DAY,
     MAX_ROBOT_STEPS,
     MAX_ROBOTS,
@@ -141,6 +144,19 @@ class _Spec(BaseModel):
     )
 
 
+def _drop_unset(
+    model: BaseModel, handler: SerializerFunctionWrapHandler, fields: Sequence[str]
+) -> dict[str, Any]:
+    # Optional fields added after the first release are left out of a dump
+    # while null, so a scenario without them dumps (into run.json, reports)
+    # byte for byte as before they existed.
+    data = handler(model)
+    for name in fields:
+        if data.get(name, ...) is None:
+            del data[name]
+    return data
+
+
 # ---------------------------------------------------------------- models
 class LayoutSpec(_Spec):
     """The floor plan: an inline ASCII grid or a Moving AI map with entrances.
@@ -155,6 +171,12 @@ class LayoutSpec(_Spec):
     """A Moving AI .map file, relative to the scenario's folder, or a shipped map's name."""
     entrances: list[Cell] | None = Field(default=None, max_length=MAX_ENTRANCES)
     """[row, col] of each entrance; required with 'map', not allowed with 'grid'."""
+    locations: dict[str, Cell] | None = Field(default=None, max_length=MAX_LOCATIONS)
+    """Named storage cells, NAME: [row, col]: an order file's 'location' column names them."""
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_unset(self, handler, ("locations",))
 
     @field_validator("grid")
     @classmethod
@@ -266,39 +288,65 @@ class DemandClass(_Spec):
 
 
 class DemandSpec(_Spec):
-    """Where and how often orders arrive."""
+    """Where and how often orders arrive: drawn (a rate and classes) or from a file.
 
-    orders_per_hour: Float = Field(ge=0)
+    Either ``orders_per_hour`` and ``classes`` (orders are drawn, see
+    :mod:`whsim.demand`) or ``source`` (a site's order file, replayed day by
+    day, see :mod:`whsim.orders`), not both.
+    """
+
+    orders_per_hour: Float | None = Field(default=None, ge=0)
     """Mean order arrival rate over the whole warehouse (per simulated hour)."""
     cells_from: Literal["all", "shelf-adjacent"] = "all"
     """Cells that receive orders: all free non-entrance cells, or those beside a blocked cell."""
     reshuffle: Literal["daily", "never"] = "daily"
     """Draw the classes' cells anew at the start of each day, or once for the run."""
-    classes: list[DemandClass] = Field(min_length=1)
+    classes: list[DemandClass] | None = Field(default=None, min_length=1)
     """The demand classes."""
+    source: str | None = None
+    """An order file (CSV, or Parquet with pyarrow), relative to the scenario's folder."""
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_unset(self, handler, ("orders_per_hour", "classes", "source"))
 
     @model_validator(mode="after")
     def _classes_agree(self) -> DemandSpec:
+        if self.source is not None:
+            given = [f for f in ("orders_per_hour", "classes") if getattr(self, f) is not None]
+            if given:
+                message = (
+                    "not allowed with 'source' (the orders come from the file); "
+                    "remove it, or remove 'source' to draw the orders"
+                )
+                raise _invalid([_at((given[0],), message)])
+            if not self.source.strip():
+                raise _invalid([_at(("source",), "must name an order file", self.source)])
+            return self
+        missing = [f for f in ("orders_per_hour", "classes") if getattr(self, f) is None]
+        if missing:
+            raise _invalid([_at((f,), "is required") for f in missing])
+        classes: list[DemandClass] = self.classes or []  # not None: checked just above
         problems: list[Problem] = []
         first: dict[str, int] = {}
-        for i, cls in enumerate(self.classes):
+        for i, cls in enumerate(classes):
             if cls.name in first:
                 message = f"must be unique (class {first[cls.name]} has it too)"
                 problems.append(_at(("classes", i, "name"), message, cls.name))
             first.setdefault(cls.name, i)
 
-        total = sum(c.orders for c in self.classes)
+        total = sum(c.orders for c in classes)
         if abs(total - 1) > SHARE_TOLERANCE:
-            n = len(self.classes)
-            units = [c.orders / total * 1e4 if total > 0 else 1e4 / n for c in self.classes]
+            n = len(classes)
+            units = [c.orders / total * 1e4 if total > 0 else 1e4 / n for c in classes]
             hint = ", ".join(f"{u / 1e4:g}" for u in _largest_remainder(units, 10_000))
             message = f"the classes' orders must sum to 1 (e.g. {hint})"
             problems.append(_at(("classes",), message, float(f"{total:.6g}")))
 
-        explicit = [isinstance(c.cells, list) for c in self.classes]
+        explicit = [isinstance(c.cells, list) for c in classes]
         if any(explicit) and not all(explicit):
-            listed = self.classes[explicit.index(True)].name
-            counted = self.classes[explicit.index(False)].name
+            listed = classes[explicit.index(True)].name
+            counted = classes[explicit.index(False)].name
             message = (
                 "either every class lists its cells or none does; "
                 f"{listed!r} lists cells, {counted!r} does not"
@@ -306,7 +354,7 @@ class DemandSpec(_Spec):
             problems.append(_at(("classes",), message))
         elif all(explicit):
             owner: dict[Coord, str] = {}
-            for i, cls in enumerate(self.classes):
+            for i, cls in enumerate(classes):
                 for j, cell in enumerate(cls.cells):  # type: ignore[arg-type]
                     if cell in owner:
                         message = f"is already a cell of class {owner[cell]!r}"
@@ -423,7 +471,8 @@ class Scenario(_Spec):
                 f"got {self.horizon} x {self.fleet.robots} = {steps}"
             )
             problems.append(_at(("horizon",), message))
-        orders = self.demand.orders_per_hour * self.horizon * self.step_seconds / 3600
+        rate = self.demand.orders_per_hour or 0.0  # an order file has its own limit
+        orders = rate * self.horizon * self.step_seconds / 3600
         if orders > MAX_ORDERS_PER_DAY:
             message = (
                 "expected orders a day (orders_per_hour x horizon x step_seconds / 3600) "
@@ -438,6 +487,7 @@ class Scenario(_Spec):
     _base_dir: Path | None = PrivateAttr(default=None)
     _lines: dict[Where, int] | None = PrivateAttr(default=None)
     _layout: tuple[Any, Layout] | None = PrivateAttr(default=None)
+    _orders: tuple[Any, Any] | None = PrivateAttr(default=None)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scenario):
@@ -495,15 +545,17 @@ class Scenario(_Spec):
     @property
     def explicit_cells(self) -> bool:
         """True when every demand class lists its cells (they are never drawn)."""
-        return isinstance(self.demand.classes[0].cells, list)
+        classes = self.demand.classes
+        return classes is not None and isinstance(classes[0].cells, list)
 
     def class_cell_counts(self, layout: Layout | None = None) -> list[int] | None:
-        """Number of demand cells of each class; None when the classes list their cells.
+        """Number of demand cells of each class; None when the classes list their cells
+        or the orders come from a file (``demand.source``).
 
         Shares become counts over ``len(demand_cells)`` by largest-remainder
         rounding, so shares summing to 1 use every demand cell.
         """
-        if self.explicit_cells:
+        if self.explicit_cells or self.demand.classes is None:
             return None
         n = len(self.demand_cells(layout))
         shares = [c.cells for c in self.demand.classes if isinstance(c.cells, float)]
@@ -517,8 +569,43 @@ class Scenario(_Spec):
         layout = layout if layout is not None else self.build_layout()
         return [
             np.array([layout.cell_at(r, c) for r, c in cls.cells], dtype=np.int64)  # type: ignore[union-attr]
-            for cls in self.demand.classes
+            for cls in self.demand.classes or []
         ]
+
+    # ------------------------------------------------------- order file
+    def source_path(self) -> Path | None:
+        """The ``demand.source`` file, relative to the scenario's folder; None without one."""
+        if self.demand.source is None:
+            return None
+        path = Path(self.demand.source).expanduser()
+        return path if path.is_absolute() else (self._base_dir or Path()) / path
+
+    def order_book(self) -> Any:
+        """The ``demand.source`` file's days (:class:`whsim.orders.OrderBook`), read once.
+
+        Cached with the scenario (it travels with it to sweep workers, as the
+        layout does, so they need no file).
+
+        Raises:
+            ScenarioError: No ``demand.source``, or the file is missing or has bad rows.
+        """
+        path = self.source_path()
+        if path is None:
+            raise ScenarioError(f"{self._source}: demand.source: not set; the orders are drawn")
+        key = (str(path), self.layout.model_dump_json())
+        if self._orders is not None and self._orders[0] == key:
+            return self._orders[1]
+        from whsim.orders import read_orders  # above this floor's imports: no circle
+
+        book = read_orders(path, self.build_layout(), self.layout.locations, source=str(path))
+        self._orders = (key, book)
+        return book
+
+    def class_names(self) -> list[str]:
+        """The demand classes' labels: ``demand.classes``, or the order file's ``class`` values."""
+        if self.demand.classes is None:
+            return list(self.order_book().class_names)
+        return [c.name for c in self.demand.classes]
 
     # ------------------------------------------------------------- output
     def to_yaml_dict(self) -> dict[str, Any]:
@@ -526,7 +613,7 @@ class Scenario(_Spec):
 
         An unset optional ``pick_station`` is left out (files without one stay unchanged).
         """
-        data = self.model_dump(mode="json")
+        data = self.model_dump(mode="json")  # new optional fields, unset, are left out
         if data.get("pick_station") is None:
             data.pop("pick_station", None)
         return data
