@@ -432,3 +432,20 @@ def test_summary_is_turned_and_labelled_in_the_reports(tmp_path: Path, two_days:
     assert "| Orders fulfilled |" in section and "orders_fulfilled" not in section
     # The CSV keeps the normative names.
     assert (out / "summary.csv").read_text().startswith(",".join(SUMMARY_COLUMNS))
+
+
+# ------------------------------------------------------------ train defaults
+def test_train_writes_under_reports_training_and_evaluates_within_its_budget() -> None:
+    from whsim.training import default_eval_horizon, default_train_dir, eval_plan
+
+    assert default_train_dir("seed-replica", "m1") == Path("reports/training/seed-replica/m1")
+    assert default_train_dir("scenarios/my floor.yaml", "assign") == Path(
+        "reports/training/my-floor/assign"
+    )
+    # A small budget evaluates on an hour, a large one on the whole day, never more.
+    assert default_eval_horizon(2_000, 64_800) == 3_600
+    assert default_eval_horizon(20_000, 64_800) == 20_000
+    assert default_eval_horizon(100_000, 64_800) == 64_800
+    assert default_eval_horizon(2_000, 900) == 900
+    assert "3,600 steps (1 h) of the day's 64,800" in eval_plan(1, 3_600, 64_800, 1.0)
+    assert "(a whole day)" in eval_plan(2, 64_800, 64_800, 1.0)

@@ -85,6 +85,53 @@ class TrainResult:
     """The step ``checkpoint.pt`` holds (where ``--resume`` continues)."""
 
 
+TRAINING_ROOT = Path("reports") / "training"
+"""Where ``whsim train`` writes by default (relative to the working folder)."""
+
+SHORT_EVAL_HORIZON = 3_600
+"""Steps of an evaluation day for a small budget: one hour at the seed's 1 s per step."""
+
+
+def default_train_dir(scenario: str, method: str) -> Path:
+    """``reports/training/<scenario>/<method>``: ``whsim train``'s folder without ``--out``.
+
+    Beside the run reports (``reports/runs``) rather than in the working
+    folder's ``models/``, so a trial run leaves nothing untracked at the top
+    of a project. The scenario part is the file stem of a YAML path or the
+    shipped name, as a slug (see :func:`whsim.report.compare.scenario_slug`).
+    """
+    from whsim.report.compare import scenario_slug
+
+    return TRAINING_ROOT / scenario_slug(Path(scenario).stem) / scenario_slug(method)
+
+
+def default_eval_horizon(steps: int, horizon: int) -> int:
+    """Steps per evaluation day suited to a training budget of ``steps``.
+
+    An evaluation day costs about as many agent decisions as it has steps,
+    so a full 64,800-step day after a 2,000-step run takes many times the
+    training itself (49 s for a 2,000-step ``train``). The day is as long as
+    the budget, at least :data:`SHORT_EVAL_HORIZON` (an hour, enough orders
+    to score) and at most the scenario's ``horizon``: 100,000 steps (the
+    default) evaluate on a whole day.
+
+    Args:
+        steps: The training budget (env steps or transitions).
+        horizon: The scenario's steps per day.
+    """
+    return int(min(horizon, max(SHORT_EVAL_HORIZON, steps)))
+
+
+def eval_plan(eval_days: int, eval_horizon: int, horizon: int, step_seconds: float) -> str:
+    """One line that says what the evaluation will cost, for the CLI's output."""
+    if not eval_days:
+        return "no held-out evaluation (--eval-days 0)"
+    hours = eval_horizon * step_seconds / 3600.0
+    whole = " (a whole day)" if eval_horizon >= horizon else f" of the day's {horizon:,}"
+    days = "1 held-out day" if eval_days == 1 else f"{eval_days} held-out days"
+    return f"evaluating on {days} of {eval_horizon:,} steps ({hours:g} h){whole}"
+
+
 def _eval_scenario(scn: Any, horizon: int | None) -> Any:
     return scn if horizon is None else scn.model_copy(update={"horizon": int(horizon)})
 

@@ -17,7 +17,13 @@ import typer
 
 from whsim.cli.common import EXIT_INTERRUPTED, OPTS, err, out
 from whsim.errors import WhsimError
-from whsim.training import TrainSettings, train_superagent
+from whsim.training import (
+    TrainSettings,
+    default_eval_horizon,
+    default_train_dir,
+    eval_plan,
+    train_superagent,
+)
 
 __all__ = ["train"]
 
@@ -45,7 +51,10 @@ def train(
         str, typer.Option("--method", help="m1 ... m5 (super-agent) or assign (ddqn).")
     ] = "m1",
     steps: Annotated[int, typer.Option("--steps", help="Total env steps.", min=1)] = 100_000,
-    out_dir: Annotated[Path | None, typer.Option("--out", help="Output folder.")] = None,
+    out_dir: Annotated[
+        Path | None,
+        typer.Option("--out", help="Output folder (default: reports/training/SCENARIO/METHOD)."),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Training seed.", min=0)] = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Continue DIR/checkpoint.pt.")] = False,
     eval_every: Annotated[
@@ -59,7 +68,11 @@ def train(
         int, typer.Option("--eval-days", help="Held-out days per evaluation.", min=0)
     ] = 1,
     eval_horizon: Annotated[
-        int | None, typer.Option("--eval-horizon", help="Steps per eval day (default: a day).")
+        int | None,
+        typer.Option(
+            "--eval-horizon",
+            help="Steps per eval day (default: as many as --steps, 3,600 to a whole day).",
+        ),
     ] = None,
     checkpoint_every: Annotated[
         int, typer.Option("--checkpoint-every", help="Steps between checkpoints.", min=1)
@@ -70,10 +83,10 @@ def train(
     import torch
 
     torch.set_num_threads(1)
-    name = "ddqn" if method == "assign" else f"ddqn-{method}"
-    target = out_dir or Path("models") / f"{name}-{Path(scenario).stem}"
+    target = out_dir or default_train_dir(scenario, method)
     if (target / "model.pt").exists() and not (resume or force):
         raise WhsimError(f"{target} holds a model; pass --resume to continue or --force")
+    eval_horizon = _eval_horizon(scenario, steps, eval_days, eval_horizon)
     if method == "assign":
         _train_assign_cli(
             scenario, steps, target, seed, resume, eval_days, eval_horizon, eval_every
@@ -130,8 +143,26 @@ def train(
         msg = f"trained ddqn-{method}: {result.steps:,} steps at {result.steps_per_sec:,.0f}/s"
         if last:
             msg += f"; greedy orders per eval day {last['eval_orders']:.1f}"
+            msg += f" ({eval_horizon:,}-step days)"
         out.print(msg, markup=False)
         out.print(f"Report: {target / 'report.md'}; model: {target / 'model.pt'}", markup=False)
+
+
+def _eval_horizon(scenario: str, steps: int, eval_days: int, given: int | None) -> int:
+    """``--eval-horizon``, or the default suited to ``--steps``; says which on stderr.
+
+    The line is printed before training (unless ``--quiet``/``--json``), so
+    a piped run says what its evaluation will cost before it starts.
+    """
+    from whsim.scenario import load_scenario
+
+    scn = load_scenario(scenario)
+    horizon = int(given) if given is not None else default_eval_horizon(steps, scn.horizon)
+    if not (OPTS.quiet or OPTS.json):
+        plan = eval_plan(eval_days, horizon, scn.horizon, float(scn.step_seconds))
+        how = "" if given is not None else " for this budget; --eval-horizon N to change"
+        err.print(f"{plan}{how if eval_days else ''}", markup=False, highlight=False)
+    return horizon
 
 
 def _train_assign_cli(
