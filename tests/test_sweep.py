@@ -6,6 +6,7 @@ import dataclasses
 import logging
 import os
 import pickle
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -244,3 +245,121 @@ def test_cli_scheduler_needs_dask(tmp_path: Path, whsim_main, capsys) -> None:
     assert not (tmp_path / "reports").exists()
     assert whsim_main("compare", "seed-replica", "--executor", "threads") == 2
     assert "must be one of serial, process, dask" in capsys.readouterr().err
+
+
+# ------------------------------------------------------ the default executor
+@pytest.fixture
+def executor_used(monkeypatch) -> list[tuple[str, int | None]]:
+    """Which executor ``run_sweep`` sends the work to (and its jobs); no work is done."""
+    used: list[tuple[str, int | None]] = []
+
+    def fake(name: str):
+        def run(work, tasks, record, jobs=None, *rest) -> None:
+            used.append((name, jobs))
+            for task in tasks:  # a day result is not needed: the runs are discarded
+                record(task, None)
+
+        return run
+
+    for name in ("serial", "processes", "dask"):
+        monkeypatch.setattr(sweep, f"_run_{name}", fake(name))
+    monkeypatch.setattr(sweep, "_collect", lambda runs, finished, complete: runs)
+    return used
+
+
+def test_default_is_a_pool_only_for_several_days_on_several_cores(
+    scenario, executor_used, monkeypatch
+) -> None:
+    monkeypatch.setattr(sweep, "default_jobs", lambda: 2)
+    run_sweep(scenario, PAIRS, 2)  # 6 days, 2 cores
+    run_sweep(scenario, PAIRS[:1], 1)  # one day: a pool only adds its start-up
+    run_sweep(scenario, PAIRS, 2, jobs=1)  # one job asked for
+    run_sweep(scenario, PAIRS, 1, jobs=8)  # no more workers than days
+    monkeypatch.setattr(sweep, "default_jobs", lambda: 1)
+    run_sweep(scenario, PAIRS, 2)  # one core
+    run_sweep(scenario, PAIRS[:1], 1, executor="process")  # asked for: kept
+    assert executor_used == [
+        ("processes", 2),
+        ("serial", None),
+        ("serial", None),
+        ("processes", 3),
+        ("serial", None),
+        ("processes", 1),
+    ]
+
+
+def test_policies_travel_pickled_and_each_day_gets_a_fresh_copy(scenario) -> None:
+    runs, built = sweep._prepare_runs(scenario, [("ddqn", None)])
+    work = sweep._Work(scenario, (sweep._pickle_policies(runs[0], built[0]),))
+    first, second = (pickle.loads(work.policies[0]) for _ in range(2))
+    assert type(first[0]) is type(built[0][0]) and first[0] is not second[0]
+    assert first[0].model is not second[0].model  # nothing shared between two days
+    # A worker that unpickles ddqn does not import torch (it only reads model files).
+    code = (
+        "import pickle, sys; pickle.loads(sys.stdin.buffer.read()); print('torch' in sys.modules)"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], input=work.policies[0], capture_output=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert proc.stdout.decode().strip() == "False"
+
+
+def test_a_policy_that_cannot_be_pickled_is_named(scenario, monkeypatch) -> None:
+    import threading
+
+    make = sweep.make_dispatcher
+
+    def with_a_lock(spec):
+        policy = make(spec)
+        policy.lock = threading.Lock()
+        return policy
+
+    monkeypatch.setattr(sweep, "make_dispatcher", with_a_lock)
+    with pytest.raises(WhsimError, match=r"'asnas'.*cannot be pickled"):
+        run_sweep(scenario, PAIRS[:1], 1, executor="serial")
+
+
+# -------------------------------------------------- the CLI's pool and lines
+# Wall clock and the command line differ between two runs; every other file
+# (tables, logs, figures) must be the same bytes.
+MACHINE_FILES = {"timings.csv", "run.json", "report.md", "report.html"}
+MACHINE_FILES |= {"compare.md", "compare.html"}
+
+
+def test_cli_process_pool_writes_the_serial_files(tmp_path: Path, whsim_main, capsys) -> None:
+    base = ["compare", "seed-replica", "--policies", "asnas,asnas-swap,random"]
+    base += ["--days", "2", "--horizon", "600"]
+    assert whsim_main(*base, "--executor", "serial", "--out", "s", "--quiet") == 0
+    assert capsys.readouterr().err == ""  # --quiet: no progress lines
+    # The default: a pool (2 jobs), since there are 6 days.
+    assert whsim_main(*base, "--jobs", "2", "--out", "p") == 0
+    err = capsys.readouterr().err.splitlines()
+    files = sorted(p.relative_to(tmp_path / "s") for p in (tmp_path / "s").rglob("*"))
+    assert files == sorted(p.relative_to(tmp_path / "p") for p in (tmp_path / "p").rglob("*"))
+    compared = [f for f in files if (tmp_path / "s" / f).is_file() and f.name not in MACHINE_FILES]
+    assert {f.name for f in compared} >= {"distance.csv", "orders.csv", "compare_totals.csv"}
+    for f in compared:
+        assert (tmp_path / "p" / f).read_bytes() == (tmp_path / "s" / f).read_bytes(), f
+    # stderr is not a terminal here: one line per finished (policy, day), then the report.
+    assert len(err) == 7, err
+    for k, line in enumerate(err[:6], start=1):
+        assert re.fullmatch(
+            r"seed-replica: (asnas|asnas-swap|random) day [12]/2 done "
+            rf"\(\d[\d,]* orders, \d+\.\d s\) \[{k}/6\]",
+            line,
+        ), line
+    assert err[6] == "seed-replica: all 6 days done; drawing the report"
+
+
+def test_cli_run_prints_a_line_per_day(tmp_path: Path, whsim_main, capsys) -> None:
+    args = ["run", "seed-replica", "--policy", "asnas", "--days", "2", "--horizon", "300"]
+    assert whsim_main(*args, "--out", "r") == 0
+    err = capsys.readouterr().err.splitlines()
+    assert [re.sub(r"\(.*\)", "(...)", line) for line in err] == [
+        "seed-replica: asnas day 1/2 done (...)",
+        "seed-replica: asnas day 2/2 done (...)",
+        "seed-replica: all 2 days done; drawing the report",
+    ]
+    assert whsim_main(*args, "--out", "j", "--json") == 0
+    assert capsys.readouterr().err == ""

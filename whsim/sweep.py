@@ -11,14 +11,20 @@ Executors:
 * ``serial``: in this process, one day after another.
 * ``process``: a :class:`concurrent.futures.ProcessPoolExecutor` of ``jobs``
   workers started with ``spawn`` (safe whatever threads this process runs).
+  The default when there is more than one day to run and more than one core
+  to run them on; otherwise ``serial``, which costs no pool start-up.
 * ``dask``: a ``distributed.LocalCluster`` of ``jobs`` single-threaded worker
   processes, started and closed here; or, with ``scheduler``, the Dask
   cluster at that address (its workers need whsim, and any plugin policies,
   installed). Dask is the optional extra ``whsim[dask]``.
 
 The scenario travels once to each worker, with its built layout, so remote
-workers need no map files. Tasks are sent day by day (day 1 of every pair,
-then day 2, ...), so an interrupted sweep keeps paired days.
+workers need no map files; so does each pair's pair of policies, built once
+here and pickled as built: a task unpickles a fresh copy, so no worker
+re-reads a model file or imports what only loading one needs (torch), and
+every executor starts each day from the same bytes. Tasks are sent day by
+day (day 1 of every pair, then day 2, ...), so an interrupted sweep keeps
+paired days.
 """
 
 from __future__ import annotations
@@ -27,13 +33,14 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import pickle
 import signal
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
-from policies.base import PolicySpec, make_dispatcher, make_navigator
+from policies.base import make_dispatcher, make_navigator
 from whsim.engine import DayEngine, policy_label, resolve_policies, scenario_navigator
 from whsim.errors import WhsimError
 from whsim.metrics import DayResult, RunResult
@@ -56,12 +63,27 @@ OnResult = Callable[[int, DayResult], None]
 
 @dataclass(frozen=True)
 class _Task:
-    """One day of one pair: what a worker needs besides the scenario."""
+    """One day of one pair; the pair's policies are in the :class:`_Work`."""
 
     pair: int
     day: int
-    dispatcher: PolicySpec
-    navigator: PolicySpec
+
+
+@dataclass(frozen=True)
+class _Work:
+    """What every task of a sweep shares; sent once to each worker.
+
+    Attributes:
+        scenario: The scenario, its layout built.
+        policies: Per pair, ``pickle.dumps((dispatcher, navigator))`` of the
+            policies just built from their specs (before any ``reset``):
+            unpickling gives a fresh copy for each day, as building anew
+            would, without re-reading model files. One blob per pair keeps
+            any reference between the two policies.
+    """
+
+    scenario: Scenario
+    policies: tuple[bytes, ...]
 
 
 def run_sweep(
@@ -81,8 +103,10 @@ def run_sweep(
         pairs: ``(dispatcher, navigator)`` specs (``NAME`` or ``NAME:k=v;...``);
             None keeps the scenario's ``dispatch`` / ``navigation``.
         days: Days per pair (default: ``scenario.days``); day k uses seed child k.
-        executor: ``"serial"``, ``"process"`` or ``"dask"``. Default ``"process"``,
-            or ``"dask"`` when ``scheduler`` is given.
+        executor: ``"serial"``, ``"process"`` or ``"dask"``. Default: ``"dask"``
+            when ``scheduler`` is given, else ``"process"`` when there is more
+            than one (pair, day) to run and ``jobs`` is more than one, else
+            ``"serial"`` (a pool of one worker only adds its start-up).
         jobs: Worker processes for ``process`` and a local Dask cluster
             (default: :func:`default_jobs`, the usable cores); ignored by
             ``serial`` and by a remote cluster, which has its own workers.
@@ -103,7 +127,7 @@ def run_sweep(
             shut down; ``exc.result`` holds one RunResult per pair with the
             finished days only (in day order, ``complete`` False).
     """
-    executor = _check_executor(executor, scheduler)
+    chosen = _check_executor(executor, scheduler)
     n_days = scenario.days if days is None else int(days)
     if n_days < 1:
         raise WhsimError(f"days: must be >= 1, got {n_days}")
@@ -113,12 +137,12 @@ def run_sweep(
         raise WhsimError("pairs: give at least one (dispatcher, navigator) pair")
     n_jobs = int(jobs) if jobs is not None else default_jobs()
 
-    runs, specs = _prepare_runs(scenario, pairs)
-    tasks = [
-        _Task(i, day, d_spec, n_spec)
-        for day in range(1, n_days + 1)
-        for i, (d_spec, n_spec) in enumerate(specs)
-    ]
+    runs, built = _prepare_runs(scenario, pairs)
+    work = _Work(
+        scenario, tuple(_pickle_policies(run, b) for run, b in zip(runs, built, strict=True))
+    )
+    tasks = [_Task(i, day) for day in range(1, n_days + 1) for i in range(len(pairs))]
+    executor = chosen or ("process" if len(tasks) > 1 and n_jobs > 1 else "serial")
     finished: dict[tuple[int, int], DayResult] = {}
 
     def record(task: _Task, result: DayResult) -> None:
@@ -128,11 +152,11 @@ def run_sweep(
 
     try:
         if executor == "serial":
-            _run_serial(scenario, tasks, record)
+            _run_serial(work, tasks, record)
         elif executor == "process":
-            _run_processes(scenario, tasks, record, min(n_jobs, len(tasks)))
+            _run_processes(work, tasks, record, min(n_jobs, len(tasks)))
         else:
-            _run_dask(scenario, tasks, record, min(n_jobs, len(tasks)), scheduler)
+            _run_dask(work, tasks, record, min(n_jobs, len(tasks)), scheduler)
     except KeyboardInterrupt as exc:
         exc.result = _collect(runs, finished, complete=False)  # type: ignore[attr-defined]
         raise
@@ -157,9 +181,10 @@ def default_jobs() -> int:
 
 
 # ------------------------------------------------------------------ set-up
-def _check_executor(executor: str | None, scheduler: str | None) -> Executor:
+def _check_executor(executor: str | None, scheduler: str | None) -> Executor | None:
+    """The executor asked for, checked; None: choose by the work (see :func:`run_sweep`)."""
     if executor is None:
-        return "dask" if scheduler is not None else "process"
+        return "dask" if scheduler is not None else None
     if executor not in EXECUTORS:
         raise WhsimError(f"executor: must be one of {', '.join(EXECUTORS)}, got {executor!r}")
     if scheduler is not None and executor != "dask":
@@ -172,15 +197,17 @@ def _check_executor(executor: str | None, scheduler: str | None) -> Executor:
 
 def _prepare_runs(
     scenario: Scenario, pairs: list[Pair]
-) -> tuple[list[RunResult], list[tuple[PolicySpec, PolicySpec]]]:
-    """Resolve each pair and build its policies once, so bad input fails before any work."""
-    runs, specs = [], []
+) -> tuple[list[RunResult], list[tuple[Any, Any]]]:
+    """Resolve each pair and build its policies once, so bad input fails before any work.
+
+    Returns:
+        The empty run of each pair and its (dispatcher, navigator) as built.
+    """
+    runs, built = [], []
     default_navigator = scenario_navigator(scenario)
     for dispatcher, navigator in pairs:
         d_spec, n_spec = resolve_policies(scenario, dispatcher, navigator)
-        make_dispatcher(d_spec)
-        make_navigator(n_spec)
-        specs.append((d_spec, n_spec))
+        built.append((make_dispatcher(d_spec), make_navigator(n_spec)))
         runs.append(
             RunResult(
                 scenario=scenario,
@@ -190,7 +217,19 @@ def _prepare_runs(
                 complete=False,
             )
         )
-    return runs, specs
+    return runs, built
+
+
+def _pickle_policies(run: RunResult, policies: tuple[Any, Any]) -> bytes:
+    """The pair's freshly built policies as bytes; a clear error if they cannot travel."""
+    try:
+        return pickle.dumps(policies, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, AttributeError) as exc:
+        raise WhsimError(
+            f"policies {run.dispatcher!r} / {run.navigator!r} cannot be pickled ({exc}); "
+            "a sweep sends each day's policies as pickles: make the policy classes "
+            "picklable (module-level, no open files or locks held before reset)"
+        ) from None
 
 
 def _collect(
@@ -213,47 +252,49 @@ def _collect(
 
 
 # ------------------------------------------------------------- the worker
-def _simulate_task(scenario: Scenario, task: _Task) -> DayResult:
-    """Simulate one day of one pair (what every executor runs, wherever it runs)."""
-    engine = DayEngine(
-        scenario, task.day, make_dispatcher(task.dispatcher), make_navigator(task.navigator)
-    )
-    return engine.run()
+def _simulate_task(work: _Work, task: _Task) -> DayResult:
+    """Simulate one day of one pair (what every executor runs, wherever it runs).
+
+    A day's policies are a fresh unpickled copy: a day never sees what
+    another day left in them, whichever days a worker ran before.
+    """
+    dispatcher, navigator = pickle.loads(work.policies[task.pair])
+    return DayEngine(work.scenario, task.day, dispatcher, navigator).run()
 
 
-_WORKER_SCENARIO: Scenario | None = None
+_WORKER_WORK: _Work | None = None
 
 
-def _init_process(scenario: Scenario) -> None:
-    """Process-pool initializer: keep the scenario; leave Ctrl-C and SIGTERM to the parent."""
-    global _WORKER_SCENARIO
+def _init_process(work: _Work) -> None:
+    """Process-pool initializer: keep the shared work; leave Ctrl-C and SIGTERM to the parent."""
+    global _WORKER_WORK
     # A terminal's Ctrl-C reaches the whole process group, and so does the
     # SIGTERM of a service manager or `timeout`; the parent cancels the work
     # and kills the workers, so they must not die first (the parent would see
     # a broken pool, not an interrupt, and could not keep the finished days).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    _WORKER_SCENARIO = scenario
+    _WORKER_WORK = work
 
 
 def _process_task(task: _Task) -> DayResult:
-    if _WORKER_SCENARIO is None:  # pragma: no cover - the initializer always runs first
+    if _WORKER_WORK is None:  # pragma: no cover - the initializer always runs first
         raise RuntimeError("whsim.sweep worker started without its scenario")
-    return _simulate_task(_WORKER_SCENARIO, task)
+    return _simulate_task(_WORKER_WORK, task)
 
 
 # -------------------------------------------------------------- executors
-def _run_serial(scenario: Scenario, tasks: list[_Task], record) -> None:
+def _run_serial(work: _Work, tasks: list[_Task], record) -> None:
     for task in tasks:
-        record(task, _simulate_task(scenario, task))
+        record(task, _simulate_task(work, task))
 
 
-def _run_processes(scenario: Scenario, tasks: list[_Task], record, jobs: int) -> None:
+def _run_processes(work: _Work, tasks: list[_Task], record, jobs: int) -> None:
     pool = ProcessPoolExecutor(
         max_workers=jobs,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_init_process,
-        initargs=(scenario,),
+        initargs=(work,),
     )
     ok = False
     try:
@@ -286,14 +327,12 @@ def _abort_pool(pool: ProcessPoolExecutor) -> None:
             proc.join(timeout=5)
 
 
-def _run_dask(
-    scenario: Scenario, tasks: list[_Task], record, jobs: int, scheduler: str | None
-) -> None:
+def _run_dask(work: _Work, tasks: list[_Task], record, jobs: int, scheduler: str | None) -> None:
     distributed = _import_distributed()
     with _dask_client(distributed, jobs, scheduler) as client:
-        remote_scenario = client.scatter(scenario, broadcast=True, hash=False)
+        remote_work = client.scatter(work, broadcast=True, hash=False)
         futures = [
-            client.submit(_simulate_task, remote_scenario, task, pure=False, key=_task_key(task))
+            client.submit(_simulate_task, remote_work, task, pure=False, key=_task_key(task))
             for task in tasks
         ]
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +66,45 @@ def progress_bar() -> Progress:
         disable=OPTS.quiet or OPTS.json or not err.is_terminal,
         transient=True,
     )
+
+
+class ProgressLines:
+    """Plain progress lines on stderr, for a run whose stderr is a pipe or a log file.
+
+    The rich bar (:func:`progress_bar`) shows nothing there, and a compare
+    that is silent for a minute looks hung; one line per finished piece of
+    work says otherwise. Nothing is printed on a terminal (the bar is
+    there) or with ``--quiet`` / ``--json``. The lines never start with
+    ``warning:`` or ``error:``, so whoever filters those is not misled.
+
+    Args:
+        every: Least seconds between two lines; 0 prints each one. A line
+            passed with ``force=True`` (the last one, an evaluation) is
+            printed whatever the time.
+    """
+
+    def __init__(self, every: float = 0.0) -> None:
+        self.enabled = not (OPTS.quiet or OPTS.json) and not err.is_terminal
+        self.every = float(every)
+        self._last = -math.inf
+
+    def __call__(self, text: str, *, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if not force and now - self._last < self.every:
+            return
+        self._last = now
+        # print, not the rich console: a log wants the text as is, unwrapped,
+        # and flushed now (stderr may be block-buffered when it is a file).
+        print(text, file=sys.stderr, flush=True)
+
+
+def day_line(scenario: str, label: str, day, days: int) -> str:
+    """``seed-replica: asnas-swap day 3/10 done (2,912 orders, 1.8 s)`` for a finished day."""
+    orders = int(day.fulfilled.sum())
+    took = f"{orders:,} orders, {day.wall_seconds:.1f} s"
+    return f"{scenario}: {label} day {day.day}/{days} done ({took})"
 
 
 def seeds_json(scenario) -> dict[str, Any]:

@@ -13,9 +13,11 @@ from whsim.cli.common import (
     ForceOpt,
     HorizonOpt,
     OutOpt,
+    ProgressLines,
     ScenarioArg,
     SeedOpt,
     command_line,
+    day_line,
     default_target,
     interrupted,
     load,
@@ -33,7 +35,8 @@ ExecutorOpt = Annotated[
     typer.Option(
         "--executor",
         help="Where the days run: serial, process (a local process pool) or dask. "
-        "Default: process, or dask with --scheduler.",
+        "Default: process when there is more than one (policy, day) and more than one "
+        "job, else serial; dask with --scheduler.",
         metavar="serial|process|dask",
     ),
 ]
@@ -41,7 +44,9 @@ ExecutorOpt = Annotated[
 
 JobsOpt = Annotated[
     int | None,
-    typer.Option("--jobs", help="Worker processes (default: the CPU cores).", min=1),
+    typer.Option(
+        "--jobs", help="Worker processes (default: the CPU cores; 1 runs serially).", min=1
+    ),
 ]
 
 
@@ -73,8 +78,9 @@ def compare(
 ) -> None:
     """Run several policies on the same days (same arrivals) and compare them.
 
-    The (policy, day) runs go to a process pool by default; the tables are the
-    same whatever the executor.
+    The (policy, day) runs go to a process pool by default (one worker per
+    core) when there are several; the tables are the same whatever the
+    executor.
     """
     from whsim.report.terminal import print_compare
     from whsim.sweep import check_pairs
@@ -86,12 +92,12 @@ def compare(
     if not d_list:
         raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
     pairs = [(d, n) for d in d_list for n in n_list]
-    check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
+    labels = check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
     target = out_dir or default_target(scn.name, "compare")
     option = "--out" if out_dir is not None else "report folder"
     with output_folder(target, force, option=option):
         try:
-            runs = _compare_days(scn, pairs, target, executor, jobs, scheduler)
+            runs = _compare_days(scn, pairs, labels, target, executor, jobs, scheduler)
         except KeyboardInterrupt as exc:
             interrupted(exc, target)
     if OPTS.json:
@@ -102,8 +108,12 @@ def compare(
     warn_gridlock(runs, labels=True)
 
 
-def _executor(executor: str | None, scheduler: str | None) -> str:
-    """The ``--executor`` to use; ``--scheduler`` implies (and needs) dask."""
+def _executor(executor: str | None, scheduler: str | None) -> str | None:
+    """The ``--executor`` to use; ``--scheduler`` implies (and needs) dask.
+
+    None lets :func:`whsim.sweep.run_sweep` choose: a pool for several days
+    on several cores, serial otherwise.
+    """
     from whsim.sweep import EXECUTORS
 
     if executor is not None and executor not in EXECUTORS:
@@ -115,24 +125,36 @@ def _executor(executor: str | None, scheduler: str | None) -> str:
                 f"got --executor {executor}; drop --executor or make it dask"
             )
         return "dask"
-    return executor or "process"
+    return executor
 
 
-def _compare_days(scn, pairs, target: Path, executor: str, jobs, scheduler) -> list:
-    """Run the sweep with a progress bar; write the comparison, partial on Ctrl-C."""
+def _compare_days(
+    scn, pairs, labels: list[str], target: Path, executor: str | None, jobs, scheduler
+) -> list:
+    """Run the sweep with a progress bar (or lines); write the comparison, partial on Ctrl-C."""
     from whsim.report.compare import write_compare
     from whsim.sweep import run_sweep
 
+    total = len(pairs) * scn.days
+    lines = ProgressLines()
+    done = 0
+
+    def on_result(pair: int, day) -> None:
+        nonlocal done
+        done += 1
+        progress.advance(task)
+        lines(f"{day_line(scn.name, labels[pair], day, scn.days)} [{done}/{total}]")
+
     with progress_bar() as progress:
-        task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=len(pairs) * scn.days)
+        task = progress.add_task(f"{scn.name}: {len(pairs)} policies", total=total)
         try:
             runs = run_sweep(
                 scn,
                 pairs,
-                executor=executor,
+                executor=executor,  # type: ignore[arg-type]
                 jobs=jobs,
                 scheduler=scheduler,
-                on_result=lambda _i, _day: progress.advance(task),
+                on_result=on_result,
             )
         except KeyboardInterrupt as exc:
             partial = [r for r in getattr(exc, "result", None) or [] if r.days]
@@ -141,5 +163,7 @@ def _compare_days(scn, pairs, target: Path, executor: str, jobs, scheduler) -> l
                     partial, target, command=command_line(), seeds=seeds_json(scn), force=True
                 )
             raise
+    # The figures take seconds per policy: say so, or the log looks stuck.
+    lines(f"{scn.name}: all {total} days done; drawing the report", force=True)
     write_compare(runs, target, command=command_line(), seeds=seeds_json(scn), force=True)
     return runs

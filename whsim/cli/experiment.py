@@ -21,10 +21,21 @@ from typing import Annotated, Any
 
 import typer
 
-from whsim.cli.common import EXIT_INTERRUPTED, OPTS, check_out_dir, command_line, err, out
+from whsim.cli.common import (
+    EXIT_INTERRUPTED,
+    OPTS,
+    ProgressLines,
+    check_out_dir,
+    command_line,
+    err,
+    out,
+)
 from whsim.errors import WhsimError
 
 __all__ = ["experiment_app", "register_experiments"]
+
+EXPERIMENT_LINE_SECONDS = 5.0
+"""Least seconds between two progress lines of a piped experiment (some report per episode)."""
 
 experiment_app = typer.Typer(
     help="Run an experiment that reproduces a seed document's results; "
@@ -181,9 +192,11 @@ def _run_experiment(
     try:
         with bar:
             task = bar.add_task(exp.name, total=None)
+            lines = ProgressLines(every=EXPERIMENT_LINE_SECONDS)
 
             def progress(done: int, total: int, what: str) -> None:
                 bar.update(task, completed=done, total=total, description=f"{exp.name} {what}")
+                lines(f"{exp.name}: {what} [{done}/{total}]", force=done >= total)
 
             report = exp.run(config, progress)
     except KeyboardInterrupt:

@@ -13,9 +13,11 @@ from whsim.cli.common import (
     ForceOpt,
     HorizonOpt,
     OutOpt,
+    ProgressLines,
     ScenarioArg,
     SeedOpt,
     command_line,
+    day_line,
     default_target,
     interrupted,
     load,
@@ -68,7 +70,9 @@ def run(
         try:
             with progress_bar() as progress:
                 task = progress.add_task(f"{scn.name} / {label}", total=scn.days)
-                result = _simulate_into(scn, str(d_spec), str(n_spec), target, progress, task)
+                result = _simulate_into(
+                    scn, str(d_spec), str(n_spec), target, progress, task, label
+                )
         except KeyboardInterrupt as exc:
             interrupted(exc, target)
         page = None
@@ -89,10 +93,12 @@ def run(
     warn_gridlock([result], labels=False)
 
 
-def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
+def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task, label: str):
     """Simulate, writing the run folder after each day; returns the run."""
     from whsim.engine import simulate
     from whsim.report.render import write_run
+
+    lines = ProgressLines()
 
     def after_day(partial) -> None:
         write_run(
@@ -104,6 +110,7 @@ def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
             plots=False,
         )
         progress.advance(task)
+        lines(day_line(scenario.name, label, partial.days[-1], scenario.days))
 
     try:
         run = simulate(scenario, policy, navigator=navigator, on_day=after_day)
@@ -114,6 +121,7 @@ def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task):
                 partial, out_dir, command=command_line(), seeds=seeds_json(scenario), force=True
             )
         raise
+    lines(f"{scenario.name}: all {len(run.days)} days done; drawing the report", force=True)
     write_run(run, out_dir, command=command_line(), seeds=seeds_json(scenario), force=True)
     return run
 

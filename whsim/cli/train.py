@@ -15,7 +15,7 @@ from typing import Annotated, Any
 
 import typer
 
-from whsim.cli.common import EXIT_INTERRUPTED, OPTS, err, out
+from whsim.cli.common import EXIT_INTERRUPTED, OPTS, ProgressLines, err, out
 from whsim.errors import WhsimError
 from whsim.training import (
     TrainSettings,
@@ -43,6 +43,35 @@ def _training_bar(recent: str) -> Any:
         disable=OPTS.quiet or OPTS.json,
         transient=True,
     )
+
+
+TRAIN_LINE_SECONDS = 10.0
+"""Least seconds between two progress lines of a piped ``train``."""
+
+
+class _TrainLines:
+    """Progress lines of a ``train`` whose stderr is a pipe or a log (see ``ProgressLines``).
+
+    One line every :data:`TRAIN_LINE_SECONDS`, one on the first progress
+    report after each evaluation (the trainer reports no evaluation of its
+    own, so it is seen as a crossing of a multiple of ``eval_every``) and
+    one at the last step.
+    """
+
+    def __init__(self, name: str, recent: str, eval_every: int) -> None:
+        self.lines = ProgressLines(every=TRAIN_LINE_SECONDS)
+        self.name = name
+        self.recent = recent
+        self.eval_every = eval_every
+        self.evals = 0
+
+    def __call__(self, t: int, total: int, sps: float, shown: str) -> None:
+        evals = t // self.eval_every if self.eval_every else 0
+        evaluated, self.evals = evals > self.evals, evals
+        text = f"{self.name}: step {t:,}/{total:,} ({sps:,.0f} steps/s, {self.recent} {shown})"
+        if evaluated:
+            text += f"; evaluated at step {evals * self.eval_every:,}"
+        self.lines(text, force=evaluated or t >= total)
 
 
 def train(
@@ -110,10 +139,12 @@ def train(
     try:
         with bar:
             task = bar.add_task(f"train ddqn-{method}", total=steps, sps=0.0, ret="-")
+            lines = _TrainLines(f"train ddqn-{method}", "return", eval_every)
 
             def progress(t: int, total: int, sps: float, ret: float) -> None:
                 shown = "-" if math.isnan(ret) else f"{ret:.2f}"
                 bar.update(task, completed=t, sps=sps, ret=shown)
+                lines(t, total, sps, shown)
 
             result = train_superagent(s, progress)
     except KeyboardInterrupt as exc:
@@ -195,9 +226,11 @@ def _train_assign_cli(
     try:
         with bar:
             task = bar.add_task("train ddqn (assign)", total=steps, sps=0.0, ret="-")
+            lines = _TrainLines("train ddqn (assign)", "lost", eval_every)
 
             def progress(t: int, total: int, sps: float, ret: float) -> None:
                 bar.update(task, completed=t, sps=sps, ret=f"{-ret:.0f}")
+                lines(t, total, sps, f"{-ret:.0f}")
 
             summary = train_assign(
                 scn,
