@@ -20,11 +20,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from policies.base import PolicyContext
+from policies.base import PolicyContext, make_dispatcher, make_navigator
 from policies.dispatch.asnas import Asnas, AsnasSwap, MatrixDispatcher
 from policies.navigation.shortest_path import ShortestPath
 from whsim import world_kernel
-from whsim.engine import simulate_day
+from whsim.engine import DayEngine, resolve_policies, simulate_day
 from whsim.layout import Layout
 from whsim.metrics import DayResult
 from whsim.scenario import load_scenario
@@ -239,15 +239,24 @@ def assert_same_day(a: DayResult, b: DayResult) -> None:
 
 
 def plain_day(monkeypatch, scenario, day: int, policy: str | None = None) -> DayResult:
-    """The day with every shortcut off: the numpy world and policies, every tick computed."""
+    """The day with every shortcut off: the numpy world and policies, every tick
+    computed, each through the event queue (an observer keeps ticks from chaining)."""
     from policies.dispatch import asnas_kernels
     from policies.navigation import shortest_path
 
+    seen: list[float] = []
     with monkeypatch.context() as m:
         m.setattr(world_kernel, "COMPILED", False)
         m.setattr(asnas_kernels, "COMPILED", False)
         m.setattr(shortest_path, "_COMPILED", False)
-        return simulate_day(scenario, day, policy, skip_idle=False)
+        d_spec, n_spec = resolve_policies(scenario, policy)
+        policies = (make_dispatcher(d_spec), make_navigator(n_spec))
+        engine = DayEngine(
+            scenario, day, *policies, skip_idle=False, observer=lambda now, w: seen.append(now)
+        )
+        result = engine.run()
+    assert set(range(scenario.horizon)) <= set(seen)  # each tick was observed at its own time
+    return result
 
 
 DAYS = [

@@ -16,7 +16,9 @@ When no robot has anything to do and no order waits, the fleet process
 sleeps until the next arrival instead of ticking through the quiet stretch.
 Nothing changes in such ticks (robots idle, no policy draws randomness), so
 the tables are identical to ticking every step (tested), and a seed-replica
-day costs a fraction of its 64,800 ticks.
+day costs a fraction of its 64,800 ticks. Likewise, a tick that no other event
+precedes (no arrival, human move or end of ``run_until`` due by then) runs
+straight after the previous one, without a trip through the event queue.
 
 Randomness: ``SeedSequence(scenario.seed, spawn_key=(k,))`` is day k's seed
 (k = 1..N), i.e. the k-th child of the scenario seed; its children are the
@@ -215,6 +217,8 @@ class DayEngine:
     def _fleet(self):
         env, world = self.env, self.world
         horizon = self.horizon
+        # An observer is told env.now, so it needs each tick at its own time.
+        chain = self.observer is None
         while self._next_tick < horizon:
             t = self._next_tick
             if self.skip_idle and not world.has_work(self.idle_return) and not self._nav_busy():
@@ -231,6 +235,12 @@ class DayEngine:
                 continue
             self._tick(t)
             self._next_tick = t + 1
+            if chain and t + 1 < horizon and env.peek() > t + 1:
+                # No event comes before the next tick (no arrival, human move
+                # or end of run_until is due by then, and only another process
+                # could add one): computing it now, without a trip through the
+                # event queue, changes nothing but the cost.
+                continue
             # t + 1 - now is exact (Sterbenz), so ticks stay on integer times.
             yield env.timeout(t + 1 - env.now)
 
