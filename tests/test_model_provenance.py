@@ -279,3 +279,18 @@ def test_stamp_an_old_file_from_the_command_line(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stderr
     prov = modelfile.verify(old)
     assert (prov.scenario, prov.method, prov.extra) == ("seed-replica", "ddqn", {})
+
+
+def test_shipped_model_on_another_scenario_warns_once_without_internal_paths(
+    tmp_path: Path,
+) -> None:
+    r = _cli("run", "aisles", "--policy", "ddqn", "--horizon", "50", "--days", "2",
+             "--out", str(tmp_path / "out"))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    warns = [ln for ln in r.stderr.splitlines() if "warning" in ln.lower()]
+    assert warns == [
+        "warning: ddqn has no model trained on 'aisles'; it runs the shipped "
+        "ddqn-seed-replica.pt, trained on 'seed-replica' (train one with "
+        "`whsim train aisles --method assign`, then pass --model)"
+    ]
+    assert "UserWarning" not in r.stderr and "policies/dispatch" not in r.stderr

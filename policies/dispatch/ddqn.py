@@ -427,7 +427,18 @@ class DDQNDispatcher:
         # One warning, not an error: the shipped seed-replica model is how ddqn
         # runs on scenarios without a model of their own. The whsim version is
         # in the provenance sidecar; a different one is no reason to warn.
-        modelfile.check_scenario(path, trained_on, context.scenario_name, "ddqn model")
+        if self._model_given:
+            modelfile.check_scenario(path, trained_on, context.scenario_name, "ddqn model")
+        else:
+            # The shipped file's path inside the installed package means nothing to
+            # a user; which model runs, and how to get one of their own, does.
+            name = context.scenario_name
+            if trained_on and name and trained_on != name:
+                modelfile.warn(
+                    f"ddqn has no model trained on {name!r}; it runs the shipped "
+                    f"{Path(path).name}, trained on {trained_on!r} (train one with "
+                    f"`whsim train {name} --method assign`, then pass --model)"
+                )
         layout = view.layout
         self._rng = rng
         self._dist = _all_pairs(layout).astype(np.float32)
