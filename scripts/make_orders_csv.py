@@ -3,7 +3,7 @@
 No real customer data: the orders are drawn from a seeded model (see the
 scenario's header comment): an hourly Poisson profile with two peaks from
 06:00 to 22:00, a trickle of late orders to midnight, and three classes of
-bins (3 bins with 60% of the orders, 8 with 25%, 21 with 15%). The bins are
+bins (4 bins with 60% of the orders, 12 with 25%, 48 with 15%). The bins are
 the scenario's ``layout.locations``. Rerunning the script writes the same
 bytes::
 
@@ -30,18 +30,18 @@ OUT = HERE / "orders-from-csv.csv"
 SEED = 2026
 DAYS = [date(2026, 3, 2) + timedelta(days=k) for k in range(3)]
 DAY_FACTOR = [1.0, 1.1, 0.9]
-CLASSES = [("A", 3, 0.60), ("B", 8, 0.25), ("C", 21, 0.15)]
-"""(name, bins, share of the orders); the bins add up to the 32 locations."""
+CLASSES = [("A", 4, 0.60), ("B", 12, 0.25), ("C", 48, 0.15)]
+"""(name, bins, share of the orders); the bins add up to the 64 locations."""
 
 
 def hourly_rate(hour: int) -> float:
     """Orders an hour in ``[hour, hour + 1)``: two peaks in the shift, a trickle after it."""
     if 6 <= hour < 22:
         mid = hour + 0.5
-        peaks = 24 * math.exp(-(((mid - 10) / 1.5) ** 2)) + 18 * math.exp(
+        peaks = 70 * math.exp(-(((mid - 10) / 1.5) ** 2)) + 55 * math.exp(
             -(((mid - 15) / 1.5) ** 2)
         )
-        return 36 + peaks
+        return 100 + peaks
     return 3.0 if hour >= 22 else 0.0
 
 

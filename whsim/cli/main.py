@@ -1,8 +1,9 @@
 """The ``whsim`` command line (Typer).
 
 Commands: ``run``, ``compare``, ``validate``, ``schema``, ``policies``,
-``experiment NAME``, ``train`` and ``replay``: one module each in this package, the
-shared options and helpers in :mod:`whsim.cli.common`.
+``experiment NAME``, ``train``, ``replay``, ``fit-demand`` and ``size``: one
+module each in this package, the shared options and helpers in
+:mod:`whsim.cli.common`.
 Global flags (accepted anywhere on the line): ``--debug`` (tracebacks),
 ``--quiet`` (no tables or progress), ``--json`` (a machine-readable summary
 on stdout). Bad input prints a one- or two-line error and exits 2; Ctrl-C
@@ -37,10 +38,12 @@ from whsim.cli.common import (
     on_sigterm,
 )
 from whsim.cli.compare import compare
+from whsim.cli.demand import fit_demand
 from whsim.cli.experiment import experiment_app
 from whsim.cli.info import list_policies, schema, validate
 from whsim.cli.replay import replay
 from whsim.cli.run import run
+from whsim.cli.size import size
 from whsim.cli.train import train
 from whsim.errors import WhsimError
 
@@ -61,6 +64,8 @@ app.command()(schema)
 app.command("policies")(list_policies)
 app.command("train")(train)
 app.command()(replay)
+app.command("fit-demand")(fit_demand)
+app.command()(size)
 app.add_typer(experiment_app, name="experiment")
 
 

@@ -338,8 +338,9 @@ def _carry_replay(run: RunResult, previous: Path | None, out_dir: Path) -> bool:
     return same
 
 
-REPORT_MARKERS = ("run.json", "compare.md")
-"""Files that mark a folder as a whsim report, which ``force`` may replace whole."""
+REPORT_MARKERS = ("run.json", "compare.md", "size.md")
+"""Files that mark a folder as a whsim report (a run, a comparison, a fleet sizing),
+which ``force`` may replace whole."""
 
 
 def _prepare_dir(out_dir: Path, force: bool) -> None:
