@@ -223,6 +223,18 @@ def test_shortest_path_fast_tick_equals_the_array_path(seed: int, give_way: bool
         assert fast._rng.bit_generator.state == ref._rng.bit_generator.state
 
 
+@needs_numba
+@pytest.mark.parametrize("seed", range(20))
+def test_puppet_assignment_compiled_equals_numpy(seed: int) -> None:
+    from policies.dispatch.superagent import puppet_assignment, puppet_assignment_arrays
+
+    for w, rng in random_states(seed):
+        moves = rng.integers(0, 5, size=w.n_robots)
+        got = puppet_assignment(w.view, moves)
+        want = puppet_assignment_arrays(w.view, moves)
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
 # ------------------------------------------------------------------ whole days
 NOT_ARRAYS = {"day", "horizon", "orders", "ticks", "decision_seconds", "wall_seconds"}
 NOT_ARRAYS |= {"extra", "timing_extra", "traces"}

@@ -145,7 +145,24 @@ def encode_obs(view: WorldView, obs: str, out: np.ndarray | None = None) -> np.n
 
 # -------------------------------------------------------------- assignment
 def puppet_assignment(view: WorldView, moves: np.ndarray) -> np.ndarray:
-    """Orders for the robots about to make ``moves`` (the module's assignment rule)."""
+    """Orders for the robots about to make ``moves`` (the module's assignment rule).
+
+    An empty robot whose move ends on a waiting order's cell (or that stays on
+    one, a move off the grid included) is assigned that order, lower robot id
+    first. Compiled (:func:`_puppet`) where numba is installed: a training
+    step calls it once per env step; :func:`puppet_assignment_arrays` is the
+    reference it is tested against.
+    """
+    if _COMPILED:
+        a = np.empty(view.n_robots, dtype=np.int64)
+        if _puppet(view.robot_cell, np.asarray(moves, dtype=np.int64), view.layout.neighbors,
+                   view.cell_order, view.robot_load, view.n_waiting, a):  # fmt: skip
+            return a
+    return puppet_assignment_arrays(view, moves)
+
+
+def puppet_assignment_arrays(view: WorldView, moves: np.ndarray) -> np.ndarray:
+    """:func:`puppet_assignment` in numpy."""
     n = view.n_robots
     a = np.full(n, NO_ORDER, dtype=np.int64)
     if view.n_waiting == 0:
@@ -162,6 +179,41 @@ def puppet_assignment(view: WorldView, moves: np.ndarray) -> np.ndarray:
             taken.add(o)
             a[i] = o
     return a
+
+
+def _puppet(cells, moves, neighbors, cell_order, robot_load, n_waiting, out):
+    """:func:`puppet_assignment_arrays` as a loop, into ``out``; False (the
+    numpy path then fails or indexes as it does) when a move is not an action."""
+    r = cells.shape[0]
+    for i in range(r):
+        out[i] = NO_ORDER
+        if moves.shape[0] != r or moves[i] < 0 or moves[i] >= neighbors.shape[1]:
+            return False
+    if n_waiting == 0:
+        return True
+    for i in range(r):
+        dest = neighbors[cells[i], moves[i]]
+        if dest < 0:
+            dest = cells[i]
+        o = cell_order[dest]
+        if robot_load[i] != NO_ORDER or o == NO_ORDER:
+            continue
+        for k in range(i):
+            if out[k] == o:
+                o = NO_ORDER  # taken by a lower robot id
+                break
+        out[i] = o
+    return True
+
+
+_COMPILED = False
+try:  # compiled: the Dispatch-v0 env calls it every step
+    from numba import njit
+
+    _puppet = njit(cache=True)(_puppet)
+    _COMPILED = True
+except ImportError:  # pragma: no cover - numba is a core dependency
+    pass
 
 
 # ---------------------------------------------------------------- policies

@@ -34,6 +34,8 @@ from whsim.world import NO_ORDER
 
 __all__ = ["TRAIN_DAY_BASE", "DispatchEnv", "reward_terms"]
 
+_NOTHING = np.zeros(0, dtype=np.int64)
+
 TRAIN_DAY_BASE = 1_000_000
 """Training episodes draw day numbers from ``TRAIN_DAY_BASE + k``; days 1..N
 (the scenario's report days) stay held out for evaluation."""
@@ -282,8 +284,11 @@ class DispatchEnv(gym.Env[np.ndarray, Any]):
         picked = int(world.pickups.sum()) - picks0
         dropped = int(world.fulfilled.sum()) - drops0
         view = world.view
-        loaded = view.robot_load != NO_ORDER
-        waiting = np.flatnonzero(view.cell_order != NO_ORDER)
+        if self.method in ("m3", "m5"):
+            loaded = view.robot_load != NO_ORDER
+            waiting = np.flatnonzero(view.cell_order != NO_ORDER)
+        else:  # R1 and R2 read neither
+            loaded = waiting = _NOTHING
         reward = reward_terms(
             self.method,
             self.layout,
