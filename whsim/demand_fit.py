@@ -16,7 +16,7 @@ The fit, per piece:
   cells its orders arrived at that day (a cell with no order that day is not
   seen, so this is a lower estimate for a slow class).
 * classes, without one: each day, the cells are split into ``k`` classes by
-  1-D k-means on the logarithm of their order counts (seed 000's scheme: a
+  optimal 1-D k-means on the logarithm of their order counts (seed 000's scheme: a
   few cells get most orders, so the counts span orders of magnitude), class
   ``A`` the busiest; shares and cells are then means over the days.
 * ``reshuffle``: ``never`` when no cell changes class from one day to
@@ -153,25 +153,46 @@ def wilson_ci(k: int, n: int) -> tuple[float, float]:
 
 
 def _kmeans_1d(values: np.ndarray, k: int) -> np.ndarray:
-    """Cluster labels of ``values`` (0 = the largest), by Lloyd's 1-D k-means.
+    """Cluster labels of ``values`` (0 = the largest), by optimal 1-D k-means.
 
-    Deterministic: the centres start at evenly spaced quantiles and ties go
-    to the lower label.
+    Exact, not Lloyd's local search (whose start decides the result): the
+    least-squares split of the sorted distinct values into ``k`` runs, by
+    dynamic programming over them (Wang and Song's Ckmeans.1d.dp), each
+    distinct value weighted by how often it occurs. Order counts take few
+    distinct values, so this is cheap; ties go to the earlier split.
     """
-    k = min(k, len(np.unique(values)))
-    centres = np.quantile(values, np.linspace(1.0, 0.0, k)) if k > 1 else np.array([values.mean()])
-    labels = np.full(len(values), -1, dtype=np.int64)
-    for _ in range(100):  # Lloyd converges in a few rounds in 1-D; 100 bounds it
-        new = np.argmin(np.abs(values[:, None] - centres[None, :]), axis=1)
-        if np.array_equal(new, labels):
-            break
-        labels = new
-        for j in range(k):
-            if (labels == j).any():  # an emptied cluster keeps its centre
-                centres[j] = values[labels == j].mean()
-    # Relabel by centre, largest first, so class A is the busiest.
-    rank = np.argsort(-centres, kind="stable")
-    return np.argsort(rank)[labels]
+    distinct, inverse, weight = np.unique(values, return_inverse=True, return_counts=True)
+    m = len(distinct)
+    k = max(1, min(k, m))
+    w = np.concatenate([[0.0], np.cumsum(weight)])
+    s1 = np.concatenate([[0.0], np.cumsum(weight * distinct)])
+    s2 = np.concatenate([[0.0], np.cumsum(weight * distinct**2)])
+
+    def cost(i: np.ndarray, j: int) -> np.ndarray:
+        """Weighted squared error of the run ``distinct[i:j]`` for each start ``i``."""
+        n = w[j] - w[i]
+        total = s1[j] - s1[i]
+        return s2[j] - s2[i] - total**2 / np.where(n > 0, n, 1)
+
+    # best[c, j]: least error of distinct[:j] in c + 1 runs; start[c, j]: its last run's start.
+    best = np.full((k, m + 1), np.inf)
+    start = np.zeros((k, m + 1), dtype=np.int64)
+    ends = np.arange(1, m + 1)
+    best[0, 1:] = s2[ends] - s1[ends] ** 2 / w[ends]  # one run from the first value
+    for c in range(1, k):
+        for j in range(c + 1, m + 1):
+            i = np.arange(c, j)
+            total = best[c - 1, i] + cost(i, j)
+            at = int(np.argmin(total))
+            best[c, j], start[c, j] = total[at], i[at]
+    run = np.zeros(m, dtype=np.int64)  # run index of each distinct value, ascending
+    j = m
+    for c in range(k - 1, -1, -1):
+        i = int(start[c, j]) if c > 0 else 0
+        run[i:j] = c
+        j = i
+    # Label 0 is the run of the largest values, so class A is the busiest.
+    return (k - 1 - run)[inverse]
 
 
 def fit_demand(raw: RawOrders, hours: float | None = None, classes: int = 3) -> DemandFit:

@@ -37,6 +37,7 @@ The file is user input, so it is bounded: at most
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 import math
 from collections.abc import Iterator, Mapping, Sequence
@@ -336,6 +337,14 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
         ok = True
         time_text = cell(record, "time") or ""
         if kind is None:
+            if _number(time_text) is None and _timestamp(time_text) is None:
+                # The first good row decides the kind: this one tells nothing.
+                message = (
+                    "must be seconds from the start of the day (a number >= 0) "
+                    "or an ISO timestamp (YYYY-MM-DDTHH:MM:SS)"
+                )
+                problems.add(line, "time", message, time_text)
+                continue
             kind = "seconds" if _number(time_text) is not None else "timestamps"
             if kind == "timestamps" and "day" in cols:
                 raise OrderFileError(
@@ -469,8 +478,9 @@ def read_orders(
             break
         if isinstance(place, str):
             if place not in names:
-                hint = did_you_mean(place, names).strip()
-                message = "is not a name in layout.locations" + (f" ({hint})" if hint else "")
+                match = difflib.get_close_matches(place, list(names), n=1, cutoff=0.5)
+                hint = f" (did you mean {match[0]!r}?)" if match else ""
+                message = f"is not a name in layout.locations{hint}"
                 problems.add(line, "location", message, place)
                 continue
             r, c = (int(v) for v in names[place])
@@ -510,4 +520,3 @@ def _cell_problem(layout: Layout, rows: int, cols: int, r: int, c: int) -> str |
     if layout.is_entrance[layout.cell_at(r, c)]:
         return "is an entrance; orders arrive at storage cells"
     return None
-
