@@ -312,11 +312,15 @@ def bar_chart(
     colour: str = PALETTE[0],
     width: int = 560,
     height: int = 280,
+    ticks: Sequence[str] | None = None,
 ) -> str:
     """Vertical bars from zero with optional error bars (e.g. one per robot).
 
-    Tick labels are thinned to about 20 so that a fleet of hundreds stays legible.
+    ``labels`` name the bars in their hover text; ``ticks`` (default: the
+    labels) under the axis, thinned to about 20 so that a fleet of hundreds
+    stays legible.
     """
+    ticks = labels if ticks is None else ticks
     n = len(values)
     left, right, top, bottom = 60, width - 14, 30, height - 42
     y_hi = max([v + (errors[i] if errors else 0.0) for i, v in enumerate(values)], default=1.0)
@@ -344,7 +348,7 @@ def bar_chart(
         if i % every == 0:
             parts.append(
                 f'<text x="{x + slot * 0.35:.1f}" y="{bottom + 15}" text-anchor="middle" '
-                f'font-size="10">{_esc(labels[i])}</text>'
+                f'font-size="10">{_esc(ticks[i])}</text>'
             )
     parts.append(_labels(width, height, title, xlabel, ylabel, (left + right) / 2))
     return _svg(width, height, title, parts)

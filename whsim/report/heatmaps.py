@@ -170,6 +170,7 @@ class FloorMaps:
         robots: The robot panels (shared colour scale ``robot_vmax``).
         robot_note: Which robots the panels show, and why.
         robot_vmax: The top of the robots' shared colour scale.
+        frozen: Whether the congestion map marks robots frozen at a day's end.
     """
 
     days: list[int]
@@ -177,6 +178,7 @@ class FloorMaps:
     robots: list[Heatmap]
     robot_note: str
     robot_vmax: float
+    frozen: bool = False
 
     def days_text(self) -> str:
         """``"mean per day over the 3 finished days (days 1-3)"`` and the like."""
@@ -223,6 +225,7 @@ def floor_maps(run: RunResult, layout: Layout) -> FloorMaps | None:
         panel("heatmap_visits", f"Visits, all {visits.shape[0]} robots", visits.sum(axis=0)),
     ]
     recorded = [d for d in days if len(d.blocked_by_cell) == layout.n_cells]
+    crosses = None
     if recorded:
         frozen = [d.frozen_cells for d in recorded if len(d.frozen_cells)]
         crosses = np.unique(np.concatenate(frozen), axis=0) if frozen else None
@@ -249,7 +252,7 @@ def floor_maps(run: RunResult, layout: Layout) -> FloorMaps | None:
         panel(f"robot_{i + 1}", f"Robot {i + 1} ({moves[i]:.0f} moves/day)", visits[i], vmax=vmax)
         for i in chosen
     ]
-    return FloorMaps([d.day for d in days], fleet, robots, note, vmax)
+    return FloorMaps([d.day for d in days], fleet, robots, note, vmax, crosses is not None)
 
 
 def _number(v: float) -> str:
@@ -320,8 +323,7 @@ def heatmaps_html(maps: FloorMaps, data_uri) -> str:
     cells = sum(h.grid.size for h in maps.robots)
     if cells <= MAX_TOOLTIP_CELLS:
         data.update({h.key: _grid_json(h.grid) for h in maps.robots})
-    frozen = any(h.key == "congestion" for h in maps.fleet)
-    marks = "; cyan cross: a robot frozen at the end of a day" if frozen else ""
+    marks = "; cyan cross: a robot frozen at the end of a day" if maps.frozen else ""
     out = [
         f'<p class="note">Values are the {html.escape(maps.days_text())}. Hover a cell for '
         f"its value. Grey: blocked cells; red outline: entrances{marks}.</p>",

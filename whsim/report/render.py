@@ -466,6 +466,7 @@ def _draw_figures(run: RunResult, layout: Layout) -> Figures:
                 ylabel=ylabel,
                 colour=colour,
                 width=480,
+                ticks=[str(i + 1) for i in range(run.robots)],
             )
         )
     per_robot_svg = _side_by_side(per_robot)
@@ -896,7 +897,7 @@ def _facts_frame(facts: Iterable[tuple[str, str]]) -> pd.DataFrame:
 
 HTML_STYLE = """
 body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2rem auto;
-       max-width: 1100px; padding: 0 1rem; color: #222; line-height: 1.45; }
+       max-width: 1200px; padding: 0 1rem; color: #222; line-height: 1.45; }
 .table-wrap { max-width: 100%; overflow-x: auto; }
 .table-wrap table { margin: 0.4rem 0 0.8rem; }
 svg.chart { max-width: 100%; height: auto; display: block; }
