@@ -4,14 +4,15 @@ Prints (does not assert), all measured in this one run:
 
 * the **floor**: two bare SimPy processes ticking every one of a day's
   64,800 steps (what any SimPy day of this horizon costs at least);
-* per scenario (``seed-replica``, asnas-swap; ``seed-replica-congested``):
-  the seconds per 18-hour day spent simulating (``simulate``, mean over the
-  days), the seconds per day spent writing the report (``write_run`` after
-  each day, as the CLI does, and once more with plots at the end; read as
-  ``(report time of N days - of 1 day) / (N - 1)``), and the CLI total
-  ``whsim run SCENARIO --days N --out DIR`` read the same way, so the start-up
-  (imports, numba cache loads) cancels out; each figure also as a multiple of
-  the floor (targets: 3x for seed-replica, 5x for the congested one);
+* per scenario (``seed-replica``, asnas-swap; ``seed-replica-congested``),
+  per 18-hour day of days 2..N (the days the CLI figure covers too): the
+  seconds spent simulating (``simulate``), the seconds spent writing the
+  report (``write_run`` after each day, as the CLI does, and once more with
+  plots at the end; read as ``(report time of N days - of 1 day) / (N - 1)``),
+  and the CLI total ``whsim run SCENARIO --days N --out DIR`` read the same
+  way, so the start-up (imports, numba cache loads) cancels out; each figure
+  also as a multiple of the floor (targets: 3x for seed-replica, 5x for the
+  congested one);
 * optionally (``--scale``) fleet robot-steps per second with 2, 20 and 200
   robots on the Moving AI map ``warehouse-10-20-10-2-1``.
 
@@ -97,9 +98,9 @@ def per_day(name: str, days: int, repeat: int, fl: float) -> None:
     ticks = 0
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeat):
-            sim, rep1, ticks = simulate_and_report(name, 1, Path(tmp) / f"a{r}")
+            _, rep1, ticks = simulate_and_report(name, 1, Path(tmp) / f"a{r}")
             simn, repn, _ = simulate_and_report(name, days, Path(tmp) / f"b{r}")
-            sims.append(float(np.mean(sim + simn)))
+            sims.append(float(np.mean(simn[1:])))  # days 2..N, as the CLI figure
             reports1.append(rep1)
             reportsn.append(repn)
             cli1.append(cli_seconds(name, 1, Path(tmp) / f"c{r}"))
@@ -107,7 +108,7 @@ def per_day(name: str, days: int, repeat: int, fl: float) -> None:
     sim_s = min(sims)
     report_s = (min(reportsn) - min(reports1)) / (days - 1)
     cli_s = (min(clin) - min(cli1)) / (days - 1)
-    print(f"{name} ({ticks} of {HORIZON} ticks computed on day 1):")
+    print(f"{name} ({ticks} of {HORIZON} ticks computed on day 1), per day of days 2..{days}:")
     print(f"  simulate       {sim_s:7.3f} s/day  ({sim_s / fl:5.1f}x floor)")
     print(f"  report         {report_s:7.3f} s/day  ({report_s / fl:5.1f}x floor)")
     print(
@@ -151,8 +152,8 @@ def _yaml(data: dict) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--days", type=int, default=3, help="days of the long run (>= 2)")
-    parser.add_argument("--repeat", type=int, default=2, help="runs per figure (best kept)")
+    parser.add_argument("--days", type=int, default=5, help="days of the long run (>= 2)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per figure (best kept)")
     parser.add_argument("--scenario", action="append", help="scenario(s) to time")
     parser.add_argument("--scale", action="store_true", help="also time 2/20/200 robots")
     parser.add_argument("--steps", type=int, default=600, help="ticks per fleet-scale run")
