@@ -305,6 +305,19 @@ def test_policies_travel_pickled_and_each_day_gets_a_fresh_copy(scenario) -> Non
     assert proc.stdout.decode().strip() == "False"
 
 
+def test_the_pool_takes_days_in_order_and_the_slowest_pair_first() -> None:
+    queue = sweep._LongestFirst([sweep._Task(i, day) for day in (1, 2, 3) for i in range(3)])
+    first = [queue.pop() for _ in range(3)]
+    assert [(t.day, t.pair) for t in first] == [(1, 0), (1, 1), (1, 2)]  # nothing known yet
+    for task, seconds in zip(first, (1.0, 30.0, 2.0), strict=True):
+        queue.took(task, seconds)
+    order = []
+    while queue:
+        task = queue.pop()
+        order.append((task.day, task.pair))
+    assert order == [(2, 1), (2, 2), (2, 0), (3, 1), (3, 2), (3, 0)]
+
+
 def test_a_policy_that_cannot_be_pickled_is_named(scenario, monkeypatch) -> None:
     import threading
 

@@ -298,17 +298,54 @@ def _run_processes(work: _Work, tasks: list[_Task], record, jobs: int) -> None:
     )
     ok = False
     try:
-        pending: dict[Future, _Task] = {pool.submit(_process_task, t): t for t in tasks}
-        while pending:
+        queue = _LongestFirst(tasks)
+        pending: dict[Future, _Task] = {}
+        while pending or queue:
+            # One day queued beyond the busy workers, so none waits on this loop.
+            while queue and len(pending) <= jobs:
+                task = queue.pop()
+                pending[pool.submit(_process_task, task)] = task
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in sorted(done, key=lambda f: (pending[f].day, pending[f].pair)):
-                record(pending.pop(future), future.result())
+                task, result = pending.pop(future), future.result()
+                queue.took(task, result.wall_seconds)
+                record(task, result)
         ok = True
     finally:
         if ok:
             pool.shutdown(wait=True)
         else:
             _abort_pool(pool)
+
+
+class _LongestFirst:
+    """The next day for the pool: the lowest day number, and within it the slowest pair.
+
+    Day-major order keeps an interrupted sweep's days paired; within a day
+    the pair whose days took longest so far goes first, so that the last
+    days do not end with one worker on a long day (a MILP's) while the
+    others idle. The order changes only which worker runs a day and when,
+    never its result.
+    """
+
+    def __init__(self, tasks: list[_Task]) -> None:
+        self._left = list(tasks)
+        self._seconds: dict[int, list[float]] = {}
+
+    def __bool__(self) -> bool:
+        return bool(self._left)
+
+    def took(self, task: _Task, seconds: float) -> None:
+        self._seconds.setdefault(task.pair, []).append(seconds)
+
+    def pop(self) -> _Task:
+        def key(t: _Task) -> tuple[int, float, int]:
+            seen = self._seconds.get(t.pair)
+            return t.day, -(sum(seen) / len(seen)) if seen else 0.0, t.pair
+
+        best = min(self._left, key=key)
+        self._left.remove(best)
+        return best
 
 
 def _abort_pool(pool: ProcessPoolExecutor) -> None:
