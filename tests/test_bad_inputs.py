@@ -183,6 +183,7 @@ def test_parse_scenario_refuses_long_text() -> None:
 def test_shipped_scenarios_within_limits() -> None:
     from whsim.scenario import (
         MAX_GRID_CELLS,
+        MAX_ORDER_ROWS,
         MAX_ORDERS_PER_DAY,
         MAX_ROBOT_STEPS,
         MAX_ROBOTS,
@@ -196,7 +197,11 @@ def test_shipped_scenarios_within_limits() -> None:
         assert rows * cols * 5 <= MAX_GRID_CELLS
         assert sc.fleet.robots * 20 <= MAX_ROBOTS
         assert sc.horizon * sc.fleet.robots * 30 <= MAX_ROBOT_STEPS
-        per_day = sc.demand.orders_per_hour * sc.horizon * sc.step_seconds / 3600
+        if sc.demand.source is not None:  # an order file: its days' real counts
+            per_day = max(len(day.seconds) for day in sc.order_book().days)
+            assert per_day * 10 <= MAX_ORDER_ROWS
+        else:
+            per_day = sc.demand.orders_per_hour * sc.horizon * sc.step_seconds / 3600
         assert per_day * 13 <= MAX_ORDERS_PER_DAY
 
 

@@ -471,7 +471,8 @@ def test_policy_names_unchecked_without_registry(monkeypatch: pytest.MonkeyPatch
 def test_unknown_scenario_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     listing = (
-        "Shipped scenarios: aisles, aisles-one-lane, default, pick-station, seed-replica, "
+        "Shipped scenarios: aisles, aisles-one-lane, default, orders-from-csv, pick-station, "
+        "seed-replica, "
         "seed-replica-congested, warehouse-10-20, warehouse-20-40; or give the path of a "
         "YAML file."
     )

@@ -37,6 +37,9 @@ constant                   ceiling         what it bounds
 ``MAX_ORDERS_PER_DAY``     2,000,000       expected orders a day: ``orders_per_hour x
                                            horizon x step_seconds / 3600``
 ``MAX_STEP_SECONDS``       86,400          ``step_seconds``
+``MAX_ORDER_FILE_BYTES``   256 MiB         a ``demand.source`` order file
+``MAX_ORDER_ROWS``         2,000,000       orders in a ``demand.source`` file
+``MAX_LOCATIONS``          100,000         names in ``layout.locations``
 ``MAX_SEED``               2**64 - 1       ``seed``
 =========================  ==============  ==========================================
 
@@ -72,6 +75,9 @@ from whsim.scenario.problems import (
     MAX_GRID_CELLS,
     MAX_HORIZON,
     MAX_HUMANS,
+    MAX_LOCATIONS,
+    MAX_ORDER_FILE_BYTES,
+    MAX_ORDER_ROWS,
     MAX_ORDERS_PER_DAY,
     MAX_ROBOT_STEPS,
     MAX_ROBOTS,
@@ -101,7 +107,10 @@ __all__ = [
     "MAX_GRID_CELLS",
     "MAX_HORIZON",
     "MAX_HUMANS",
+    "MAX_LOCATIONS",
     "MAX_ORDERS_PER_DAY",
+    "MAX_ORDER_FILE_BYTES",
+    "MAX_ORDER_ROWS",
     "MAX_ROBOTS",
     "MAX_ROBOT_STEPS",
     "MAX_SEED",
