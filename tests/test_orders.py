@@ -336,6 +336,17 @@ def test_orders_from_csv_conserves_and_replays() -> None:
     assert day.orders.equals(twin.orders)
 
 
+def test_a_shipped_file_scenario_reads_back_from_its_dump(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # As `whsim replay` reads run.json: no scenario folder, another working folder.
+    from whsim.scenario import Scenario
+
+    monkeypatch.chdir(tmp_path)
+    sc = Scenario.model_validate(load_scenario("orders-from-csv").model_dump(mode="json"))
+    assert len(sc.order_book().days) == 3
+
+
 def test_shipped_order_file_is_what_the_script_writes() -> None:
     root = Path(__file__).resolve().parent.parent
     sys.path.insert(0, str(root / "scripts"))

@@ -33,7 +33,7 @@ from ruamel.yaml.scalarstring import LiteralScalarString
 
 from whsim.errors import ScenarioError
 from whsim.layout import Layout
-from whsim.scenario.floor import _build_and_check
+from whsim.scenario.floor import _build_and_check, _data_dir
 from whsim.scenario.problems import (
     MAX_DAYS,
     MAX_ENTRANCES,
@@ -578,7 +578,15 @@ class Scenario(_Spec):
         if self.demand.source is None:
             return None
         path = Path(self.demand.source).expanduser()
-        return path if path.is_absolute() else (self._base_dir or Path()) / path
+        if path.is_absolute():
+            return path
+        here = (self._base_dir or Path()) / path
+        # Read back from a run folder's run.json, a scenario has no folder: a
+        # bare name is then looked up beside the shipped scenarios, as a map is.
+        bare = self._base_dir is None and path.name == str(path)
+        if bare and not here.exists() and (_data_dir("scenarios") / path).is_file():
+            return _data_dir("scenarios") / path
+        return here
 
     def order_book(self) -> Any:
         """The ``demand.source`` file's days (:class:`whsim.orders.OrderBook`), read once.
