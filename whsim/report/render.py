@@ -57,13 +57,10 @@ import functools
 import html
 import importlib.metadata
 import json
-import math
 import os
 import platform
-import re
 import shlex
 import subprocess
-from collections import OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -78,8 +75,19 @@ from whsim.atomic import (
 )
 from whsim.errors import WhsimError
 from whsim.metrics import gridlock_window
-from whsim.report import charts as _charts
-from whsim.report.heatmaps import FloorMaps, floor_maps, heatmaps_html
+from whsim.report.heatmaps import heatmaps_html
+from whsim.report.markup import (
+    HTML_STYLE,
+    cell_text,
+    html_figure,
+    html_page,
+    html_paragraphs,
+    html_table,
+    markdown_table,
+    md_escape,
+)
+from whsim.report.run_figures import Figures, draw_figures
+from whsim.report.staging import carry_replay, orders_log_csv, stage_write, stage_write_csv
 from whsim.report.tables import (
     SEED_FLOAT_FORMAT,
     SEED_TABLE_TITLES,
@@ -95,6 +103,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "HOW_TO_READ",
+    "HTML_STYLE",
     "LIBRARIES",
     "banner_text",
     "check_run_folder",
@@ -230,10 +239,10 @@ def _write_run_files(
     stage_write_csv(out_dir / "throughput.csv", run.throughput_frame(), index=False)
     stage_write_csv(out_dir / "frozen.csv", run.frozen_frame(), index=False)
 
-    figures = _draw_figures(run, layout) if plots else Figures([], {}, None)
+    figures = draw_figures(run, layout) if plots else Figures([], {}, None)
     for name, _, data in figures.files:
         stage_write(out_dir / name, data)
-    figures.replay = _carry_replay(run, previous, out_dir)
+    figures.replay = carry_replay(run, previous, out_dir)
 
     facts = scenario_facts(run, layout)
     banner = banner_text(run, days_planned)
@@ -248,94 +257,6 @@ def _write_run_files(
     )
     meta["files"] = sorted({p.name for p in out_dir.iterdir() if p.is_file()} | {"run.json"})
     stage_write(out_dir / "run.json", _dumps(meta) + "\n")
-
-
-def stage_write(path: Path, data: bytes | str) -> None:
-    """Write one file of a staging folder: a plain write, then fsync.
-
-    A staging folder is invisible until its commit (one rename, see
-    :mod:`whsim.atomic`), so a temporary file and a rename per file, and a
-    folder fsync per file, buy nothing there and cost a third of a
-    table-only write; the commit fsyncs the folder once. The file's fsync
-    stays: the commit must never publish a file whose bytes are not on disk.
-
-    Args:
-        path: A new file inside a staging folder.
-        data: Its content (text is written as UTF-8, no newline translation).
-    """
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    with open(path, "wb") as fh:
-        fh.write(raw)
-        fh.flush()
-        os.fsync(fh.fileno())
-
-
-def stage_write_csv(path: Path, df: pd.DataFrame, **to_csv_kwargs: Any) -> None:
-    """:func:`stage_write` of ``df.to_csv`` (``"\\n"`` line ends, as ``atomic_write_csv``)."""
-    to_csv_kwargs.setdefault("lineterminator", "\n")
-    stage_write(path, df.to_csv(None, **to_csv_kwargs))
-
-
-_DAY_CSV: OrderedDict[int, tuple[Any, str, tuple[str, ...]]] = OrderedDict()
-_DAY_CSV_MAX = 128
-
-
-def orders_log_csv(run: RunResult) -> str:
-    """``run.orders_log().to_csv(index=False)``, built from cached per-day chunks.
-
-    ``whsim run`` rewrites the folder after every day, and the order log is
-    its largest table: a finished day's rows never change, so each day is
-    turned into CSV text once (cached by the day object, a bounded LRU) and
-    the file is the header plus the days' chunks. When the days' column
-    types differ (then ``concat`` would convert a column and change its
-    text), the whole log is written by pandas as before.
-    """
-    from whsim.metrics import ORDER_LOG_COLUMNS
-
-    if not run.days:
-        return pd.DataFrame(columns=ORDER_LOG_COLUMNS).to_csv(index=False, lineterminator="\n")
-    chunks, kinds = [], set()
-    for day in run.days:
-        hit = _DAY_CSV.get(id(day))
-        if hit is None or hit[0] is not day:
-            frame = day.orders
-            text = frame.to_csv(index=False, header=False, lineterminator="\n")
-            hit = (day, text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
-            _DAY_CSV[id(day)] = hit
-            while len(_DAY_CSV) > _DAY_CSV_MAX:
-                _DAY_CSV.popitem(last=False)
-        _DAY_CSV.move_to_end(id(day))
-        chunks.append(hit[1])
-        kinds.add(hit[2])
-    if len(kinds) != 1:
-        return run.orders_log().to_csv(index=False, lineterminator="\n")
-    header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
-    return header + "".join(chunks)
-
-
-def _carry_replay(run: RunResult, previous: Path | None, out_dir: Path) -> bool:
-    """Keep the folder's ``replay.html`` across a rewrite of the same run; True if kept.
-
-    A rewrite replaces the whole folder, and ``whsim replay`` writes its
-    page into the folder afterwards; the page stays valid while the folder
-    holds the same policy on the same scenario (days already finished never
-    change), which is what ``run.json`` of the previous write says.
-    """
-    if previous is None:
-        return False
-    page = previous.parent / "replay.html"
-    if not page.is_file():
-        return False
-    try:
-        old = json.loads(previous.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return False
-    same = old.get("label") == run.label and old.get("scenario") == run.scenario.model_dump(
-        mode="json"
-    )
-    if same:
-        stage_write(out_dir / "replay.html", page.read_bytes())
-    return same
 
 
 REPORT_MARKERS = ("run.json", "compare.md", "size.md")
@@ -406,98 +327,6 @@ def check_run_folder(folder: str | os.PathLike[str]) -> list[str]:
     except (OSError, ValueError, KeyError) as exc:
         problems.append(f"{folder}: a table cannot be read ({exc})")
     return problems
-
-
-class Figures:
-    """What a run report draws: files beside it, inline charts, heatmaps.
-
-    Attributes:
-        files: ``(file name, caption, bytes)`` of each figure file.
-        charts: Inline SVG of each chart, by file name.
-        maps: The floor heatmaps (None without a finished day or plots).
-        replay: Whether the folder holds a ``replay.html`` to link.
-    """
-
-    def __init__(
-        self,
-        files: list[tuple[str, str, bytes]],
-        charts: dict[str, str],
-        maps: FloorMaps | None,
-    ) -> None:
-        self.files = files
-        self.charts = charts
-        self.maps = maps
-        self.replay = False
-
-
-def _draw_figures(run: RunResult, layout: Layout) -> Figures:
-    """The charts and heatmaps of ``run``; none for a run with no day."""
-    if not run.days:
-        return Figures([], {}, None)
-    step_h = float(run.scenario.step_seconds) / 3600.0
-    series = []
-    for day in run.days:
-        t = np.sort(day.orders["dropoff"].dropna().to_numpy(dtype=float)) * step_h
-        end = day.horizon * step_h
-        x = np.concatenate([[0.0], t, [end]])
-        y = np.concatenate([[0], np.arange(1, len(t) + 1), [len(t)]]).astype(float)
-        series.append((f"Day {day.day}", x, y))
-    cumulative = _charts.step_chart(
-        series,
-        title=f"Orders fulfilled over the day: {run.label}",
-        xlabel="Hour of the day",
-        ylabel="Orders fulfilled (cumulative)",
-    )
-    names = [f"Robot {i + 1}" for i in range(run.robots)]
-    per_robot = []
-    for what, ylabel, colour in (
-        ("fulfilled", "Orders fulfilled per day", _charts.PALETTE[0]),
-        ("distance", "Distance per day (moves)", _charts.PALETTE[1]),
-    ):
-        data = np.array([getattr(d, what) for d in run.days], dtype=float)
-        err = data.std(axis=0, ddof=1).tolist() if len(data) > 1 else None
-        per_robot.append(
-            _charts.bar_chart(
-                names,
-                data.mean(axis=0).tolist(),
-                err,
-                title=f"{ylabel}, mean over {len(data)} day(s)",
-                xlabel="Robot",
-                ylabel=ylabel,
-                colour=colour,
-                width=480,
-                ticks=[str(i + 1) for i in range(run.robots)],
-            )
-        )
-    per_robot_svg = _side_by_side(per_robot)
-    charts = {"cumulative_orders.svg": cumulative, "per_robot.svg": per_robot_svg}
-    files = [
-        ("cumulative_orders.svg", "Orders fulfilled over the day", cumulative.encode()),
-        ("per_robot.svg", "Per robot, mean over days", per_robot_svg.encode()),
-    ]
-    maps = floor_maps(run, layout)
-    if maps is not None:
-        files += [(f"{h.key}.png", h.title, h.png) for h in maps.fleet]
-    return Figures(files, charts, maps)
-
-
-def _side_by_side(svgs: list[str]) -> str:
-    """Standalone SVG charts placed left to right in one SVG (one file for Markdown)."""
-    sizes = [tuple(map(float, _VIEWBOX.search(x).groups())) for x in svgs]  # type: ignore[union-attr]
-    parts, x = [], 0.0
-    for svg, (w, _) in zip(svgs, sizes, strict=True):
-        parts.append(svg.replace(_SVG_OPEN, f'<svg x="{x:.0f}"', 1))
-        x += w
-    height = max(h for _, h in sizes)
-    return (
-        f'{_SVG_OPEN} viewBox="0 0 {x:.0f} {height:.0f}" width="{x:.0f}" height="{height:.0f}">'
-        + "".join(parts)
-        + "</svg>"
-    )
-
-
-_SVG_OPEN = '<svg xmlns="http://www.w3.org/2000/svg" class="chart"'
-_VIEWBOX = re.compile(r'viewBox="0 0 (\S+) (\S+)"')
 
 
 # ----------------------------------------------------------------- metadata
@@ -787,175 +616,8 @@ def scenario_facts(run: RunResult, layout: Layout) -> list[tuple[str, str]]:
     return facts
 
 
-# ------------------------------------------------------------ table output
-def _cell_text(value: Any, fmt: str) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, (bool, np.bool_)):
-        return str(bool(value))
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return "" if math.isnan(value) else fmt % value
-    return str(value)
-
-
-_NUMBER_TEXT = re.compile(r"-?\d[\d,]*(\.\d+)?%?")
-"""A preformatted number (``12``, ``-3.25``, ``0.4%``): right-aligned like numbers."""
-
-
-def _table_cells(
-    df: pd.DataFrame, float_format: str, formats: Mapping[str, str] | None
-) -> tuple[list[str], list[list[tuple[str, bool]]]]:
-    formats = formats or {}
-    header = [str(c) for c in df.columns]
-    body = []
-    for row in df.itertuples(index=False, name=None):
-        cells = []
-        for col, v in zip(df.columns, row, strict=True):
-            numeric = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
-                v, (bool, np.bool_)
-            )
-            numeric = numeric or (isinstance(v, str) and _NUMBER_TEXT.fullmatch(v) is not None)
-            cells.append((_cell_text(v, formats.get(str(col), float_format)), numeric))
-        body.append(cells)
-    return header, body
-
-
-def md_escape(text: str, *, cell: bool = False) -> str:
-    """Make a user string inert in Markdown: no raw HTML, no table breaks.
-
-    Backslash-escapes ``\\`` and ``<`` (so no tag can start), and in a table
-    cell also ``|`` and newlines.
-    """
-    text = str(text).replace("\\", "\\\\").replace("<", "\\<")
-    if cell:
-        text = text.replace("|", "\\|").replace("\r", " ").replace("\n", " ")
-    return text
-
-
-def markdown_table(
-    df: pd.DataFrame, *, float_format: str = "%.2f", formats: Mapping[str, str] | None = None
-) -> str:
-    """A GitHub-flavoured Markdown table of ``df`` (index not shown).
-
-    Args:
-        df: The frame.
-        float_format: printf format of float cells (NaN prints empty).
-        formats: Per-column float formats overriding ``float_format``.
-    """
-    header, body = _table_cells(df, float_format, formats)
-    numeric_col = [bool(body) and all(r[i][1] for r in body) for i in range(len(header))]
-    lines = [
-        "| " + " | ".join(md_escape(h, cell=True) for h in header) + " |",
-        "|" + "|".join("---:" if n else "---" for n in numeric_col) + "|",
-    ]
-    lines += ["| " + " | ".join(md_escape(t, cell=True) for t, _ in r) + " |" for r in body]
-    return "\n".join(lines)
-
-
-def html_table(
-    df: pd.DataFrame,
-    *,
-    float_format: str = "%.2f",
-    formats: Mapping[str, str] | None = None,
-    caption: str | None = None,
-) -> str:
-    """An HTML table of ``df`` with every header and cell escaped.
-
-    Args:
-        df: The frame (index not shown).
-        float_format: printf format of float cells (NaN prints empty).
-        formats: Per-column float formats overriding ``float_format``.
-        caption: Optional caption (escaped).
-    """
-    header, body = _table_cells(df, float_format, formats)
-    # The box scrolls, not the page: a table wider than the page stays inside it.
-    out = ['<div class="table-wrap"><table>']
-    if caption:
-        out.append(f"<caption>{html.escape(caption)}</caption>")
-    out.append(
-        "<thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr></thead>"
-    )
-    out.append("<tbody>")
-    for r in body:
-        out.append(
-            "<tr>"
-            + "".join(
-                f'<td class="num">{html.escape(t)}</td>' if num else f"<td>{html.escape(t)}</td>"
-                for t, num in r
-            )
-            + "</tr>"
-        )
-    out.append("</tbody></table></div>")
-    return "\n".join(out)
-
-
 def _facts_frame(facts: Iterable[tuple[str, str]]) -> pd.DataFrame:
     return pd.DataFrame(list(facts), columns=["Parameter", "Value"], dtype=object)
-
-
-HTML_STYLE = """
-body { font-family: system-ui, -apple-system, "Segoe UI", sans-serif; margin: 2rem auto;
-       max-width: 1200px; padding: 0 1rem; color: #222; line-height: 1.45; }
-.table-wrap { max-width: 100%; overflow-x: auto; }
-.table-wrap table { margin: 0.4rem 0 0.8rem; }
-svg.chart { max-width: 100%; height: auto; display: block; }
-figure.chart { margin: 1rem 0; }
-.heat-grid { display: grid; gap: 0.8rem; margin: 0.6rem 0 1rem; }
-.heat-grid.fleet { grid-template-columns: repeat(auto-fill, minmax(320px, 1fr)); }
-.heat-grid.robots { grid-template-columns: repeat(auto-fill, minmax(170px, 1fr)); }
-.heat-grid figure { margin: 0; }
-img.heat { width: 100%; height: auto; image-rendering: pixelated; border: 1px solid #ccc;
-           cursor: crosshair; }
-.cbar { display: flex; align-items: center; gap: 0.4rem; font-size: 0.8rem; color: #444;
-        max-width: 360px; }
-.cbar .ramp { flex: 1; height: 0.7rem; border: 1px solid #bbb; }
-.heat-tip { position: fixed; display: none; background: #222; color: #fff; font-size: 0.8rem;
-            padding: 0.15rem 0.4rem; border-radius: 3px; pointer-events: none; z-index: 10; }
-.links a { font-weight: 600; }
-h1 { font-size: 1.6rem; } h2 { margin-top: 2rem; border-bottom: 1px solid #ddd; }
-table { border-collapse: collapse; margin: 0.8rem 0; font-size: 0.92rem; }
-th, td { border: 1px solid #ccc; padding: 0.25rem 0.6rem; text-align: left; }
-th { background: #f2f2f2; } td.num { text-align: right; font-variant-numeric: tabular-nums; }
-caption { text-align: left; font-weight: 600; padding-bottom: 0.3rem; }
-.banner { background: #fff3cd; border: 1px solid #e0b400; padding: 0.7rem 1rem;
-          font-weight: 600; margin-bottom: 1rem; }
-.banner.alert { background: #f8d7da; border-color: #b02a37; color: #58151c; }
-figure { margin: 1rem 0; } figure img { max-width: 100%; height: auto; }
-figcaption { color: #555; font-size: 0.9rem; } code { background: #f5f5f5; padding: 0 0.2rem; }
-.note { color: #444; }
-"""
-
-
-def html_page(title: str, body: Iterable[str]) -> str:
-    """A complete HTML document; ``title`` is escaped, ``body`` parts are raw HTML."""
-    return (
-        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-        '<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-        f"<title>{html.escape(title)}</title>\n<style>{HTML_STYLE}</style>\n</head>\n<body>\n"
-        + "\n".join(body)
-        + "\n</body>\n</html>\n"
-    )
-
-
-def html_figure(png: bytes, caption: str) -> str:
-    """An ``<img>`` with the PNG embedded as a base64 data URI."""
-    data = base64.b64encode(png).decode("ascii")
-    cap = html.escape(caption)
-    return (
-        f'<figure><img src="data:image/png;base64,{data}" alt="{cap}">'
-        f"<figcaption>{cap}</figcaption></figure>"
-    )
-
-
-def html_paragraphs(text: str | None, css: str | None = None) -> str:
-    """User text as escaped ``<p>`` paragraphs (split on blank lines)."""
-    if not text:
-        return ""
-    cls = f' class="{css}"' if css else ""
-    parts = [p.strip() for p in re.split(r"\n\s*\n", str(text)) if p.strip()]
-    return "\n".join(f"<p{cls}>" + html.escape(p).replace("\n", "<br>\n") + "</p>" for p in parts)
 
 
 def trace_stats(run: RunResult) -> dict[str, pd.DataFrame]:
@@ -1026,10 +688,10 @@ def summary_by_measure(summary: pd.DataFrame) -> pd.DataFrame:
         fmt = SUMMARY_FORMATS.get(str(col), "%.2f")
         values = summary[col].tolist()
         row = {"Measure": column_label(str(col))}
-        row.update({d: _cell_text(v, fmt) for d, v in zip(days, values, strict=True)})
+        row.update({d: cell_text(v, fmt) for d, v in zip(days, values, strict=True)})
         if several:
             numeric = pd.to_numeric(summary[col], errors="coerce")
-            row["Mean"] = _cell_text(float(numeric.mean()), fmt) if numeric.notna().any() else ""
+            row["Mean"] = cell_text(float(numeric.mean()), fmt) if numeric.notna().any() else ""
         rows.append(row)
     return pd.DataFrame(rows, columns=["Measure", *days, *(["Mean"] if several else [])])
 

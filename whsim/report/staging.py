@@ -1,0 +1,108 @@
+"""Files of a staging folder: plain writes with fsync, the order log from cached days.
+
+A report folder is filled in a staging folder and committed with one rename
+(:mod:`whsim.atomic`); what is written inside it needs no rename of its own.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import OrderedDict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import pandas as pd
+
+if TYPE_CHECKING:
+    from whsim.metrics import RunResult
+
+__all__ = ["carry_replay", "orders_log_csv", "stage_write", "stage_write_csv"]
+
+
+def stage_write(path: Path, data: bytes | str) -> None:
+    """Write one file of a staging folder: a plain write, then fsync.
+
+    A staging folder is invisible until its commit (one rename, see
+    :mod:`whsim.atomic`), so a temporary file and a rename per file, and a
+    folder fsync per file, buy nothing there and cost a third of a
+    table-only write; the commit fsyncs the folder once. The file's fsync
+    stays: the commit must never publish a file whose bytes are not on disk.
+
+    Args:
+        path: A new file inside a staging folder.
+        data: Its content (text is written as UTF-8, no newline translation).
+    """
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    with open(path, "wb") as fh:
+        fh.write(raw)
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def stage_write_csv(path: Path, df: pd.DataFrame, **to_csv_kwargs: Any) -> None:
+    """:func:`stage_write` of ``df.to_csv`` (``"\\n"`` line ends, as ``atomic_write_csv``)."""
+    to_csv_kwargs.setdefault("lineterminator", "\n")
+    stage_write(path, df.to_csv(None, **to_csv_kwargs))
+
+
+_DAY_CSV: OrderedDict[int, tuple[Any, str, tuple[str, ...]]] = OrderedDict()
+_DAY_CSV_MAX = 128
+
+
+def orders_log_csv(run: RunResult) -> str:
+    """``run.orders_log().to_csv(index=False)``, built from cached per-day chunks.
+
+    ``whsim run`` rewrites the folder after every day, and the order log is
+    its largest table: a finished day's rows never change, so each day is
+    turned into CSV text once (cached by the day object, a bounded LRU) and
+    the file is the header plus the days' chunks. When the days' column
+    types differ (then ``concat`` would convert a column and change its
+    text), the whole log is written by pandas as before.
+    """
+    from whsim.metrics import ORDER_LOG_COLUMNS
+
+    if not run.days:
+        return pd.DataFrame(columns=ORDER_LOG_COLUMNS).to_csv(index=False, lineterminator="\n")
+    chunks, kinds = [], set()
+    for day in run.days:
+        hit = _DAY_CSV.get(id(day))
+        if hit is None or hit[0] is not day:
+            frame = day.orders
+            text = frame.to_csv(index=False, header=False, lineterminator="\n")
+            hit = (day, text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
+            _DAY_CSV[id(day)] = hit
+            while len(_DAY_CSV) > _DAY_CSV_MAX:
+                _DAY_CSV.popitem(last=False)
+        _DAY_CSV.move_to_end(id(day))
+        chunks.append(hit[1])
+        kinds.add(hit[2])
+    if len(kinds) != 1:
+        return run.orders_log().to_csv(index=False, lineterminator="\n")
+    header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
+    return header + "".join(chunks)
+
+
+def carry_replay(run: RunResult, previous: Path | None, out_dir: Path) -> bool:
+    """Keep the folder's ``replay.html`` across a rewrite of the same run; True if kept.
+
+    A rewrite replaces the whole folder, and ``whsim replay`` writes its
+    page into the folder afterwards; the page stays valid while the folder
+    holds the same policy on the same scenario (days already finished never
+    change), which is what ``run.json`` of the previous write says.
+    """
+    if previous is None:
+        return False
+    page = previous.parent / "replay.html"
+    if not page.is_file():
+        return False
+    try:
+        old = json.loads(previous.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    same = old.get("label") == run.label and old.get("scenario") == run.scenario.model_dump(
+        mode="json"
+    )
+    if same:
+        stage_write(out_dir / "replay.html", page.read_bytes())
+    return same
