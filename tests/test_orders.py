@@ -243,6 +243,7 @@ def test_days_override_past_the_file(tmp_path: Path) -> None:
     )
 
 
+@pytest.mark.slow  # a subprocess
 def test_cli_prints_a_bad_row_and_exits_2(tmp_path: Path) -> None:
     path = write(tmp_path, "time,row,col\n1,0,0\n")
     proc = subprocess.run(
@@ -399,6 +400,7 @@ def test_fit_demand_clusters_cells_without_a_class_column(tmp_path: Path) -> Non
         assert abs(cls.share - share) < 0.03
 
 
+@pytest.mark.slow  # a subprocess
 def test_fit_demand_cli_section_parses(tmp_path: Path) -> None:
     path = drawn_file(tmp_path, with_class=True)
     env = {**os.environ, "COLUMNS": "120"}
@@ -447,6 +449,7 @@ def test_size_options() -> None:
     assert str(info.value) == "--target: unknown measure 'wait_p59'. Did you mean 'wait_p95'?"
 
 
+@pytest.mark.slow  # a subprocess
 def test_size_writes_the_curves_and_the_smallest_fleet(tmp_path: Path) -> None:
     env = {**os.environ, "COLUMNS": "120", "MPLBACKEND": "Agg"}
     out = tmp_path / "size"
