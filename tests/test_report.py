@@ -449,3 +449,39 @@ def test_train_writes_under_reports_training_and_evaluates_within_its_budget() -
     assert default_eval_horizon(2_000, 900) == 900
     assert "3,600 steps (1 h) of the day's 64,800" in eval_plan(1, 3_600, 64_800, 1.0)
     assert "(a whole day)" in eval_plan(2, 64_800, 64_800, 1.0)
+
+
+def test_a_replay_survives_a_rewrite_of_its_run_and_is_linked(
+    tmp_path: Path, two_days: RunResult
+) -> None:
+    out = write_run(two_days, tmp_path / "r", plots=False)
+    page = (out / "report.html").read_text()
+    assert '<a href="replay.html">' not in page and "whsim replay THIS_FOLDER" in page
+    (out / "replay.html").write_text("<!DOCTYPE html><title>replay</title>")
+    write_run(two_days, out, force=True)  # the CLI's final write, after `whsim replay`
+    assert (out / "replay.html").read_text().endswith("<title>replay</title>")
+    assert '<a href="replay.html">' in (out / "report.html").read_text()
+    assert "](replay.html)" in (out / "report.md").read_text()
+    # Another policy in the same folder: the old replay is not its replay.
+    write_run(fake_run(two_days.days, label="random"), out, force=True)
+    assert not (out / "replay.html").exists()
+    assert '<a href="replay.html">' not in (out / "report.html").read_text()
+
+
+def test_compare_links_each_report_and_a_replay_where_there_is_one(
+    tmp_path: Path, two_days: RunResult
+) -> None:
+    runs = [two_days, fake_run(two_days.days, label="asnas-swap")]
+    out = write_compare(runs, tmp_path / "c", plots=False)
+    (out / "asnas" / "replay.html").write_text("<!DOCTYPE html><title>replay</title>")
+    write_compare(runs, out, force=True)
+    page = (out / "compare.html").read_text()
+    assert '<a href="asnas/report.html">report</a>' in page
+    assert '<a href="asnas/replay.html">replay</a>' in page
+    assert '<a href="asnas-swap/report.html">report</a>' in page
+    assert "asnas-swap/replay.html" not in page
+    md = (out / "compare.md").read_text()
+    assert "[report](asnas/report.md), [replay](asnas/replay.html)" in md
+    # The Folder column only repeated the policy: the page leaves it to the CSV.
+    assert "<th>Folder</th>" not in page
+    assert "Folder" in (out / "compare_totals.csv").read_text().splitlines()[0]

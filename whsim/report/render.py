@@ -696,10 +696,16 @@ def summary_by_measure(summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["Measure", *days, *(["Mean"] if several else [])])
 
 
+REPLAY_HINT = (
+    "An animated replay of a day: `whsim replay THIS_FOLDER --day N` writes replay.html here."
+)
+"""What a run report says when its folder has no ``replay.html`` yet."""
+
+
 def _links_md(figures: Figures) -> list[str]:
     if figures.replay:
         return ["Replay of the day, animated: [replay.html](replay.html)", ""]
-    return []
+    return [REPLAY_HINT, ""]
 
 
 def _report_md(
@@ -764,7 +770,8 @@ def _report_md(
 def html_links(figures: Figures) -> str:
     """The run page's link to its replay, when the folder has one."""
     if not figures.replay:
-        return ""
+        hint = html.escape(REPLAY_HINT).replace("`", "")
+        return f'<p class="note">{hint}</p>'
     return '<p class="links">Replay of the day, animated: <a href="replay.html">replay.html</a></p>'
 
 
