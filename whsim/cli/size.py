@@ -263,8 +263,8 @@ def size(
     sizes = parse_robots(robots)
     targets = parse_target(target) if target else []
     scn = load(scenario, seed, horizon, days)
-    variants = [fleet_variant(scn, n) for n in sizes]  # every size checked before any runs
     label = check_pairs(scn, [(policy, navigator)])[0]
+    variants = [fleet_variant(scn, n) for n in sizes]  # every size checked before any runs
     folder = out_dir or default_target(scn.name, "size")
     option = "--out" if out_dir is not None else "report folder"
     with output_folder(folder, force, option=option):
