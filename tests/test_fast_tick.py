@@ -168,6 +168,43 @@ def test_world_falls_back_to_numpy_without_numba(monkeypatch) -> None:
     assert w.order_table()["status"].tolist() == [OrderStatus.CARRIED]
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_repeating_a_frozen_tick_equals_stepping_it(seed: int) -> None:
+    # Two identical worlds: one repeats a frozen tick k times at once, the
+    # other steps the same moves k times.
+    a, _ = pair_of_worlds(np.random.default_rng(seed))
+    b, _ = pair_of_worlds(np.random.default_rng(seed))
+    rng = np.random.default_rng(1000 + seed)
+    repeated = 0
+    for t in range(80):
+        if rng.random() < 0.3:
+            cell = int(rng.integers(a.layout.n_cells))
+            a.add_order(cell, 0, t)
+            b.add_order(cell, 0, t)
+        assignment = random_assignment(a, rng)
+        a.assign(assignment)
+        b.assign(assignment)
+        moves = rng.integers(0, 5, size=a.n_robots)
+        out = a.step(moves, t + 1.0)
+        b.step(moves, t + 1.0)
+        if out.moved.any() or out.picked.any() or out.dropped.any():
+            continue
+        k = int(rng.integers(1, a.patience + 3))
+        if not a.repeat_frozen(k, out.blocked):
+            assert a._n_humans or a._has_station  # nothing changed: step b alike
+            continue
+        for j in range(k):
+            again = b.step(moves, t + 2.0 + j)
+            assert not (again.moved.any() or again.picked.any() or again.dropped.any())
+            assert np.array_equal(again.blocked, out.blocked)
+        repeated += 1
+        assert_same_world(a, b)
+        for name in ("distance", "fulfilled", "pickups", "idle_steps", "blocked_steps", "stalls"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        assert np.array_equal(a.last_moved, b.last_moved)
+    assert repeated or a._n_humans or a._has_station
+
+
 # ------------------------------------------------------ the policies' fast paths
 def random_states(seed: int, ticks: int = 40):
     """A random world after each of ``ticks`` random ticks (orders, assignments, moves)."""

@@ -73,7 +73,7 @@ from whsim.metrics import (
     gridlock_window,
     hourly_fulfilled,
 )
-from whsim.world import OrderStatus, World
+from whsim.world import OrderStatus, StepOutcome, World
 
 if TYPE_CHECKING:
     from whsim.scenario import Scenario
@@ -219,6 +219,11 @@ class DayEngine:
         horizon = self.horizon
         # An observer is told env.now, so it needs each tick at its own time.
         chain = self.observer is None
+        # Frozen ticks (see _repeat_frozen) need a dispatcher whose answer is
+        # a function of the state and a navigator that says how long its own is.
+        steady = getattr(self.navigator, "steady_ticks", None)
+        if not (chain and getattr(self.dispatcher, "pure", False)):
+            steady = None
         while self._next_tick < horizon:
             t = self._next_tick
             if self.skip_idle and not world.has_work(self.idle_return) and not self._nav_busy():
@@ -233,8 +238,11 @@ class DayEngine:
                     return
                 yield env.timeout(resume - env.now)
                 continue
-            self._tick(t)
+            outcome = self._tick(t)
             self._next_tick = t + 1
+            if steady is not None:
+                self._next_tick += self._repeat_frozen(t + 1, outcome, steady)
+                t = self._next_tick - 1
             if chain and t + 1 < horizon and env.peek() > t + 1:
                 # No event comes before the next tick (no arrival, human move
                 # or end of run_until is due by then, and only another process
@@ -244,13 +252,40 @@ class DayEngine:
             # t + 1 - now is exact (Sterbenz), so ticks stay on integer times.
             yield env.timeout(t + 1 - env.now)
 
+    def _repeat_frozen(self, t: int, outcome, steady) -> int:
+        """Skip the ticks from ``t`` on that repeat the last one; how many.
+
+        A tick in which no robot moved, picked up or dropped off leaves the
+        state as it was but for counters, so the next one sees it again: the
+        same assignment (a pure dispatcher), the same goals, the same moves
+        (for as many ticks as ``steady`` says) and the same refusals, unless an
+        event comes first. The world accounts such ticks at once
+        (:meth:`~whsim.world.World.repeat_frozen`); the tables are those of
+        ticking them (tested).
+        """
+        if (
+            outcome.moved.any()
+            or outcome.picked.any()
+            or outcome.dropped.any()
+            or getattr(self.navigator, "waiting", None) is not None
+        ):
+            return 0
+        # Ticks before the next event (an arrival at tick time comes first).
+        due = self.env.peek()  # inf when nothing is scheduled
+        room = (min(math.ceil(due), self.horizon) if due < self.horizon else self.horizon) - t
+        k = min(steady(self.world.view), room)
+        if k <= 0 or not self.world.repeat_frozen(k, outcome.blocked):
+            return 0
+        self.ticks += k  # ticks the fleet was awake for, as when each is computed
+        return k
+
     def _nav_busy(self) -> bool:
         # A navigator may move robots that have no work (pibt: out of dead ends,
         # away from a boxed-in human); then the quiet stretch is ticked through.
         needs_tick = getattr(self.navigator, "needs_tick", None)
         return bool(needs_tick(self.world.view)) if needs_tick is not None else False
 
-    def _tick(self, t: int) -> None:
+    def _tick(self, t: int) -> StepOutcome:
         world = self.world
         view = world.view
         world.now = float(t)
@@ -258,9 +293,10 @@ class DayEngine:
         world.assign(self.dispatcher.assign(view))
         moves = self.navigator.moves(view, world.goals(self.idle_return))
         self.decision_seconds += _time.perf_counter() - start
-        world.step(moves, t + 1, waiting=getattr(self.navigator, "waiting", None))
+        outcome = world.step(moves, t + 1, waiting=getattr(self.navigator, "waiting", None))
         self.ticks += 1
         self._observe()
+        return outcome
 
     def _observe(self) -> None:
         if self.observer is not None:

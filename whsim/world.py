@@ -622,6 +622,35 @@ class World:
             self._human_cell[h] = t
 
     # ------------------------------------------------------------ bookkeeping
+    def repeat_frozen(self, steps: int, blocked: np.ndarray) -> bool:
+        """Account ``steps`` more ticks like the last one, in which no robot
+        moved, picked up or dropped off and the ``blocked`` robots were refused.
+
+        Such a tick changes only counters: each blocked robot's streak, blocked
+        steps and its cell's congestion count grow by one a tick (a stall when
+        the streak reaches the patience), idle robots count idle steps. The
+        driver must know the ticks repeat (the same moves against the same
+        state, no arrival); the result is then that of stepping them one by
+        one (tested).
+
+        Returns:
+            False, changing nothing, where a tick does more than that here
+            (humans walk, pick-station dwells count down).
+        """
+        if self._n_humans or self._has_station:
+            return False
+        k = int(steps)
+        b = np.asarray(blocked, dtype=bool)
+        idle = (self._robot_load == NO_ORDER) & (self._robot_order == NO_ORDER)
+        self.idle_steps += idle * k
+        if np.count_nonzero(b):
+            streak = self._blocked_streak
+            np.add.at(self.blocked_by_cell, self._robot_cell[b], k)
+            self.blocked_steps += b * k
+            self.stalls += b & (streak < self.patience) & (streak + k >= self.patience)
+            streak[b] += k
+        return True
+
     def skip_idle(self, steps: int) -> None:
         """Account ``steps`` ticks in which no robot had anything to do."""
         self.idle_steps += steps

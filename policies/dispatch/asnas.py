@@ -1062,6 +1062,15 @@ class Asnas(MatrixDispatcher):
     name: ClassVar[str] = "asnas"
     swap: ClassVar[bool] = False
 
+    @property
+    def pure(self) -> bool:
+        """Its answer is a function of the robots' cells and loads and the
+        waiting orders alone (not of time, history or a random stream), and
+        asking changes nothing: the engine may skip ticks that repeat a state
+        (see ``DayEngine``). A subclass with its own :meth:`assign` (which may
+        count or log its calls) is not taken to be pure unless it says so."""
+        return type(self).assign is Asnas.assign
+
     def assign(self, view: WorldView) -> np.ndarray:
         """Recompute the whole assignment from the current state.
 

@@ -15,6 +15,7 @@ __all__ = ["ShortestPath"]
 _STAY = int(Action.STAY)
 _MOVES = (int(Action.UP), int(Action.DOWN), int(Action.LEFT), int(Action.RIGHT))
 _TIE_BREAK = np.arange(4)
+_NO_LIMIT = 2**62  # steady_ticks: no limit
 
 
 class ShortestPath:
@@ -45,12 +46,14 @@ class ShortestPath:
         self._fast: tuple | None = None  # (view, arguments of the compiled usual tick)
         self._table: tuple | None = None  # (layout, its first-move table)
         self._backed_to = np.empty(0, dtype=np.int64)  # the compiled path's _backed
+        self._last_plan = _PLAN_PATIENCE  # _plan's answer last tick (see steady_ticks)
 
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
         """Take the day's policy stream (used only for side-steps after patience)."""
         self._rng = rng
         self._backed = {}
         self._fast = None  # rebuilt (with an empty _backed_to) on the first tick
+        self._last_plan = _PLAN_PATIENCE
 
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals``."""
@@ -63,10 +66,37 @@ class ShortestPath:
         # head-on conflicts) in one compiled call (:func:`_plan`); the rules
         # that draw from the policy stream stay in Python, in the same order.
         acts = np.empty(view.n_robots, dtype=np.int64)
-        if _plan(goals, acts, *fast[1]) == _PLAN_PATIENCE:
+        self._last_plan = status = _plan(goals, acts, *fast[1])
+        if status == _PLAN_PATIENCE:
             active = goals != view.robot_cell
             self._patience(view, view.robot_cell, acts, active, active.nonzero()[0])
         return acts
+
+    def steady_ticks(self, view: WorldView) -> int:
+        """Ticks for which :meth:`moves` would repeat its last answer, were the
+        world to repeat a tick in which no robot moved, picked up or dropped
+        off (the blocked robots' streaks growing by one a tick).
+
+        Its answer depends on such a world only through the streaks: the
+        patience rules act once a blocked robot's streak reaches the patience
+        (side-steps, drawn from the stream), and with ``give_way`` while any
+        robot is blocked; and on its memory of head-on pairs. So: 0 after a
+        tick in which those rules ran or a pair was settled (or on the array
+        path, which does not say), ``patience - max(streak)`` while robots are
+        blocked, and no limit (the horizon) when none is.
+        """
+        fast = self._fast
+        if fast is None or fast[0] is not view or fast[1] is None:
+            return 0
+        status = self._last_plan
+        if status in (_PLAN_PATIENCE, _PLAN_PAIRED):
+            return 0
+        streak = int(view.blocked_streak.max())
+        if streak == 0 or status == _PLAN_IDLE:
+            return _NO_LIMIT
+        if self.give_way and view.n_robots > 1:
+            return 0
+        return max(view.patience - streak, 0)
 
     def _fast_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of :func:`_plan` for ``view``; None on a floor
@@ -276,7 +306,7 @@ class ShortestPath:
                     break
 
 
-_PLAN_IDLE, _PLAN_DONE, _PLAN_PATIENCE = 0, 1, 2
+_PLAN_IDLE, _PLAN_DONE, _PLAN_PATIENCE, _PLAN_PAIRED = 0, 1, 2, 3
 _BIG = np.int64(UNREACHABLE)
 
 
@@ -310,11 +340,13 @@ def _plan(
         ``_PLAN_PATIENCE`` when :meth:`ShortestPath._patience` may change an
         action (a robot away from its goal has waited ``patience`` steps, or
         ``give_way`` and some robot is blocked): it follows in Python, as it
-        draws from the policy stream; else ``_PLAN_DONE``.
+        draws from the policy stream; else ``_PLAN_PAIRED`` when head-on
+        pairs were settled, ``_PLAN_DONE`` when none were.
     """
     r = cells.shape[0]
     n_active = 0
     crowded = False
+    paired = False
     taken = np.zeros(r, dtype=np.bool_)
     for i in range(r):
         acts[i] = _STAY
@@ -345,18 +377,19 @@ def _plan(
             if best_d < _BIG:
                 acts[i] = best + 1
         if r > 1:
-            _settle_head_on(goals, cells, dist, neighbors, is_entrance, occupancy, capacity,
-                            human_at, backed, acts)  # fmt: skip
+            paired = _settle_head_on(goals, cells, dist, neighbors, is_entrance, occupancy,
+                                     capacity, human_at, backed, acts) > 0  # fmt: skip
     for i in range(r):
         if streak[i] != 0 and (give_way or (goals[i] != cells[i] and streak[i] >= patience)):
             return _PLAN_PATIENCE
-    return _PLAN_DONE
+    return _PLAN_PAIRED if paired else _PLAN_DONE
 
 
 def _settle_head_on(
     goals, cells, dist, neighbors, is_entrance, occupancy, capacity, human_at, backed, acts
 ):
-    """:meth:`ShortestPath._head_on` as loops (``backed`` for its ``_backed``)."""
+    """:meth:`ShortestPath._head_on` as loops (``backed`` for its ``_backed``);
+    returns the number of head-on pairs it settled."""
     r = cells.shape[0]
     tgt = np.empty(r, dtype=np.int64)
     for i in range(r):
@@ -413,6 +446,7 @@ def _settle_head_on(
                 acts[j] = _STAY
         for k in range(r):
             tgt[k] = neighbors[cells[k], acts[k]]
+    return n_pairs
 
 
 def _aside(goal, cell, other, tgt, dist, neighbors, occupancy, capacity, human_at, clear_of):
