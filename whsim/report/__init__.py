@@ -3,7 +3,11 @@
 The table layouts are the seed's ("Distance Travelled", "Orders Fulfilled":
 one row per day, one column per robot, ``Total`` and ``Average``); see
 :mod:`whsim.report.render` for the files of a run folder and
-:mod:`whsim.report.compare` for those of a comparison.
+:mod:`whsim.report.compare` for those of a comparison. Charts are SVG
+(:mod:`whsim.report.charts`) and heatmaps direct PNGs
+(:mod:`whsim.report.heatmaps`), so writing a report costs little beside
+simulating its days; the rendered tables carry human labels
+(:func:`whsim.report.tables.column_label`), the CSV files the normative names.
 """
 
 from __future__ import annotations

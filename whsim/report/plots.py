@@ -1,10 +1,15 @@
-"""The report's figures, each returned as PNG bytes.
+"""Matplotlib versions of the report's figures, each returned as PNG bytes.
+
+The run and compare reports no longer draw these: a matplotlib figure costs
+about a second, and a report must cost little beside the days it reports
+(issue 14); they draw :mod:`whsim.report.charts` (SVG) and
+:mod:`whsim.report.heatmaps` (direct PNG) instead. These stay for notebooks
+and scripts that want a matplotlib figure of a run.
 
 Figures are built on :class:`matplotlib.figure.Figure` directly and rendered
 by Agg, without :mod:`matplotlib.pyplot`: nothing here selects a global
 backend (a notebook importing whsim keeps its inline plots), needs a display,
-or leaves a figure open, so the writers can call these after every day of a
-long run without leaking memory.
+or leaves a figure open.
 """
 
 from __future__ import annotations
