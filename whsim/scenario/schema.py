@@ -295,6 +295,14 @@ class DemandSpec(_Spec):
     day, see :mod:`whsim.orders`), not both.
     """
 
+    # For editors: one of the two ways is required (the validator below says which is missing).
+    model_config = ConfigDict(
+        **_Spec.model_config,
+        json_schema_extra={
+            "anyOf": [{"required": ["orders_per_hour", "classes"]}, {"required": ["source"]}]
+        },
+    )
+
     orders_per_hour: Float | None = Field(default=None, ge=0)
     """Mean order arrival rate over the whole warehouse (per simulated hour)."""
     cells_from: Literal["all", "shelf-adjacent"] = "all"
