@@ -140,6 +140,7 @@ def test_compiled_tick_equals_numpy_tick_on_random_worlds(seed: int) -> None:
         for name, x, y in zip(out_ref._fields, out_fast, out_ref, strict=True):
             assert x.dtype == y.dtype and np.array_equal(x, y), (t, name)
         assert_same_world(fast, ref)
+        assert fast.frozen == ref.frozen
         if fast._n_humans and t % 2:
             directions = rng.integers(1, 5, size=fast._n_humans)
             fast.move_humans(directions)
@@ -169,11 +170,12 @@ def test_world_falls_back_to_numpy_without_numba(monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("seed", range(40))
-def test_repeating_a_frozen_tick_equals_stepping_it(seed: int) -> None:
+@pytest.mark.parametrize("compiled", [True, False])
+def test_repeating_a_frozen_tick_equals_stepping_it(seed: int, compiled: bool) -> None:
     # Two identical worlds: one repeats a frozen tick k times at once, the
     # other steps the same moves k times.
-    a, _ = pair_of_worlds(np.random.default_rng(seed))
-    b, _ = pair_of_worlds(np.random.default_rng(seed))
+    a = pair_of_worlds(np.random.default_rng(seed))[0 if compiled else 1]
+    b = pair_of_worlds(np.random.default_rng(seed))[0 if compiled else 1]
     rng = np.random.default_rng(1000 + seed)
     repeated = 0
     for t in range(80):
@@ -187,7 +189,8 @@ def test_repeating_a_frozen_tick_equals_stepping_it(seed: int) -> None:
         moves = rng.integers(0, 5, size=a.n_robots)
         out = a.step(moves, t + 1.0)
         b.step(moves, t + 1.0)
-        if out.moved.any() or out.picked.any() or out.dropped.any():
+        assert a.frozen == (not (out.moved.any() or out.picked.any() or out.dropped.any()))
+        if not a.frozen:
             continue
         k = int(rng.integers(1, a.patience + 3))
         if not a.repeat_frozen(k, out.blocked):

@@ -263,12 +263,7 @@ class DayEngine:
         (:meth:`~whsim.world.World.repeat_frozen`); the tables are those of
         ticking them (tested).
         """
-        if (
-            outcome.moved.any()
-            or outcome.picked.any()
-            or outcome.dropped.any()
-            or getattr(self.navigator, "waiting", None) is not None
-        ):
+        if not self.world.frozen or getattr(self.navigator, "waiting", None) is not None:
             return 0
         # Ticks before the next event (an arrival at tick time comes first).
         due = self.env.peek()  # inf when nothing is scheduled

@@ -207,6 +207,8 @@ class World:
         self.arrivals_by_cell = np.zeros(n, dtype=np.int64)
         self.lost = 0
         self.now = 0.0  # time of the tick being computed; the driver sets it
+        # The last tick moved, picked up and dropped off nothing (see repeat_frozen).
+        self.frozen = False
 
         self._robot_ids = np.arange(r, dtype=np.int64)
         self._no_robot = np.zeros(r, dtype=bool)
@@ -445,8 +447,10 @@ class World:
             if args is None:
                 args = self._step_args = self._kernel_args()
             picked = _k.step_kernel(moves, flags, float(time), out, *args)
-            if picked >= 0:  # else a move was no action: nothing changed
-                self._n_waiting -= picked
+            if picked != -1:  # else a move was no action: nothing changed
+                self.frozen = picked == _k.FROZEN
+                if not self.frozen:
+                    self._n_waiting -= picked
                 return StepOutcome(out[0], out[1], out[2], out[3], out[4])
         return self._step_arrays(moves, time, waiting)
 
@@ -545,6 +549,9 @@ class World:
                 load[picked] = oids
                 order[picked] = NO_ORDER
                 self.pickups += picked
+        self.frozen = not (np.count_nonzero(moved) or np.count_nonzero(picked)) and not (
+            np.count_nonzero(dropped)
+        )
         return StepOutcome(moved, blocked, picked, dropped, stalled)
 
     def _resolve(self, cur: np.ndarray, want: np.ndarray) -> np.ndarray:
@@ -641,6 +648,9 @@ class World:
             return False
         k = int(steps)
         b = np.asarray(blocked, dtype=bool)
+        if self.compiled:
+            _k.repeat_kernel(k, b, self._robots, self.blocked_by_cell, self.patience)
+            return True
         idle = (self._robot_load == NO_ORDER) & (self._robot_order == NO_ORDER)
         self.idle_steps += idle * k
         if np.count_nonzero(b):

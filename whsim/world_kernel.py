@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["assign_kernel", "busy", "goals_kernel", "resolve", "step_kernel"]
+__all__ = ["assign_kernel", "busy", "goals_kernel", "repeat_kernel", "resolve", "step_kernel"]
 
 NO_ORDER = -1
 STAY = 0
@@ -29,6 +29,7 @@ N_ROWS = 13
 # Rows of the outcome block (StepOutcome's fields, in order).
 MOVED, OUT_BLOCKED, PICKED, DROPPED, STALLED = 0, 1, 2, 3, 4
 WAITING_STATUS, CARRIED_STATUS, FULFILLED_STATUS = 0, 1, 2
+FROZEN = -2  # step_kernel: nothing moved, picked up or dropped off
 _SWAP_MATRIX_MAX = 64  # as World._head_on: pairs test below, edge keys above
 
 
@@ -145,7 +146,8 @@ def step_kernel(
     ``waiting`` a per-robot flag array or an empty one, ``count`` a per-cell
     scratch of zeros, ``out`` the outcome block (five rows of flags). Returns
     -1, having changed nothing, when a move is not an action (the caller's
-    numpy path then fails or indexes as it always did).
+    numpy path then fails or indexes as it always did), and ``FROZEN`` when
+    no robot moved, picked up or dropped off.
     """
     r = robots.shape[1]
     for i in range(r):
@@ -236,7 +238,26 @@ def step_kernel(
             order[i] = NO_ORDER
             robots[PICKUPS, i] += 1
             n_picked += 1
+    if n_moved == 0 and n_picked == 0:
+        for i in range(r):
+            if dropped[i]:
+                return n_picked
+        return FROZEN
     return n_picked
+
+
+def repeat_kernel(k, blocked, robots, blocked_by_cell, patience):
+    """Account ``k`` more frozen ticks in place (see :meth:`World.repeat_frozen`)."""
+    for i in range(robots.shape[1]):
+        if robots[LOAD, i] == NO_ORDER and robots[ORDER, i] == NO_ORDER:
+            robots[IDLE, i] += k
+        if blocked[i]:
+            s = robots[STREAK, i]
+            if s < patience <= s + k:
+                robots[STALLS, i] += 1  # the streak reaches the patience on the way
+            robots[STREAK, i] = s + k
+            robots[BLOCKED, i] += k
+            blocked_by_cell[robots[CELL, i]] += k
 
 
 def goals_kernel(
@@ -364,6 +385,7 @@ try:  # compiled: these loops run every tick
     goals_kernel = njit(cache=True)(goals_kernel)
     assign_kernel = njit(cache=True)(assign_kernel)
     busy = njit(cache=True)(busy)
+    repeat_kernel = njit(cache=True)(repeat_kernel)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
