@@ -424,7 +424,7 @@ def test_fit_demand_cli_section_parses(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------ size
 def test_size_options() -> None:
-    from whsim.cli.size import parse_robots, parse_target
+    from whsim.sizing import parse_robots, parse_target
 
     assert parse_robots("2..5") == [2, 3, 4, 5]
     assert parse_robots("2..10:4") == [2, 6, 10]
@@ -484,7 +484,7 @@ def test_size_writes_the_curves_and_the_smallest_fleet(tmp_path: Path) -> None:
 
 
 def test_size_refuses_a_fleet_with_start_cells(tmp_path: Path) -> None:
-    from whsim.cli.size import fleet_variant
+    from whsim.sizing import fleet_variant
 
     sc = parse_scenario(
         SCENARIO.replace("robots: 2", "robots: 1\n  start: [[1, 1]]")
