@@ -200,7 +200,7 @@ def _csv_rows(path: Path, source: str) -> Iterator[tuple[int, list[str]]]:
     reader = csv.reader(io.StringIO(text, newline=""))
     try:
         for record in reader:
-            if record and any(cell.strip() for cell in record):
+            if record and "".join(record).strip():  # a blank line holds no order
                 yield reader.line_num, record
     except csv.Error as exc:
         raise OrderFileError(f"{source}:{reader.line_num}: (file): not CSV ({exc})") from None
@@ -276,7 +276,11 @@ def _header(line: int, record: list[str], source: str, locations: bool) -> dict[
 
 def _integer(text: str) -> int | None:
     try:
-        value = float(text)
+        return int(text)  # the common case, and exact past 2**53
+    except ValueError:
+        pass
+    try:
+        value = float(text)  # '3.0' and '3e2' are integers too
     except ValueError:
         return None
     return int(value) if math.isfinite(value) and value.is_integer() else None
@@ -318,9 +322,12 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
     kind: str | None = None  # 'seconds' or 'timestamps', from the first row
     day_kind: str | None = None  # 'int' or 'date', from the first row
 
-    def cell(record: list[str], name: str) -> str | None:
-        i = cols.get(name)
-        return record[i].strip() if i is not None and i < len(record) else None
+    # Positions of the columns read, and the width a row needs to hold them all.
+    used = [(n, cols[n]) for n in ("time", "row", "col", "location", "class", "day") if n in cols]
+    width = max(i for _, i in used) + 1
+    i_time, i_day, i_loc = cols["time"], cols.get("day"), cols.get("location")
+    i_row, i_col, i_cls = cols.get("row"), cols.get("col"), cols.get("class")
+    days_seen: dict[str, tuple[int, str] | None] = {}  # a day's text repeats on every row
 
     for line, record in rows:
         if len(out.lines) >= MAX_ORDER_ROWS:
@@ -328,14 +335,13 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
             raise OrderFileError(f"{source}:{line}: (file): {message}, got more")
         if problems.full:
             break
-        short = [name for name in cols if name and cols[name] >= len(record)]
-        needed = [n for n in ("time", "row", "col", "location", "class", "day") if n in short]
-        if needed:
+        if len(record) < width:
+            first = next(n for n, i in used if i >= len(record))
             message = f"is missing (the row has {len(record)} of {len(cols)} columns)"
-            problems.add(line, needed[0], message)
+            problems.add(line, first, message)
             continue
         ok = True
-        time_text = cell(record, "time") or ""
+        time_text = record[i_time].strip()
         if kind is None:
             if _number(time_text) is None and _timestamp(time_text) is None:
                 # The first good row decides the kind: this one tells nothing.
@@ -359,12 +365,14 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
                     message += "; earlier rows give seconds, not timestamps"
                 problems.add(line, "time", message, time_text)
                 ok = False
-            day_text = cell(record, "day")
             day_key, day_label = 1, "1"
-            if day_text is not None:
+            if i_day is not None:
+                day_text = record[i_day].strip()
                 if day_kind is None:
                     day_kind = "int" if _integer(day_text) is not None else "date"
-                parsed = _day(day_text, day_kind)
+                if day_text not in days_seen:
+                    days_seen[day_text] = _day(day_text, day_kind)
+                parsed = days_seen[day_text]
                 if parsed is None:
                     what = "an integer" if day_kind == "int" else "an ISO date (YYYY-MM-DD)"
                     problems.add(line, "day", f"must be {what}, as in the first row", day_text)
@@ -384,13 +392,13 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
                 day_key, day_label = stamp.date().toordinal(), stamp.date().isoformat()
 
         place: tuple[int, int] | str
-        if "location" in cols:
-            place = cell(record, "location") or ""
+        if i_loc is not None:
+            place = record[i_loc].strip()
             if not place:
                 problems.add(line, "location", "must not be empty")
                 ok = False
         else:
-            r_text, c_text = cell(record, "row") or "", cell(record, "col") or ""
+            r_text, c_text = record[i_row].strip(), record[i_col].strip()  # type: ignore[index]
             r, c = _integer(r_text), _integer(c_text)
             if r is None or c is None:
                 bad, text = ("row", r_text) if r is None else ("col", c_text)
@@ -398,8 +406,8 @@ def _read_rows(path: Path, source: str, locations: bool) -> tuple[RawOrders, _Pr
                 ok = False
             place = (r or 0, c or 0)
         label = DEFAULT_CLASS
-        if "class" in cols:
-            label = cell(record, "class") or ""
+        if i_cls is not None:
+            label = record[i_cls].strip()
             if not label:
                 problems.add(line, "class", "must not be empty (or leave out the column)")
                 ok = False
@@ -473,26 +481,18 @@ def read_orders(
     names = dict(locations or {})
     rows, cols = layout.free.shape
     cells = np.empty(len(raw.lines), dtype=np.int64)
+    placed: dict[tuple[int, int] | str, tuple[int, tuple[str, str, Any] | None]] = {}
     for i, (line, place) in enumerate(zip(raw.lines, raw.places, strict=True)):
         if problems.full:
             break
-        if isinstance(place, str):
-            if place not in names:
-                match = difflib.get_close_matches(place, list(names), n=1, cutoff=0.5)
-                hint = f" (did you mean {match[0]!r}?)" if match else ""
-                message = f"is not a name in layout.locations{hint}"
-                problems.add(line, "location", message, place)
-                continue
-            r, c = (int(v) for v in names[place])
-            column = "location"
-        else:
-            r, c = place
-            column = "row, col"
-        message = _cell_problem(layout, rows, cols, r, c)
-        if message is not None:
-            problems.add(line, column, message, [r, c] if column == "row, col" else place)
+        hit = placed.get(place)
+        if hit is None:  # a site has far fewer bins than orders: place each once
+            hit = placed[place] = _place(place, names, layout, rows, cols)
+        cell, problem = hit
+        if problem is not None:
+            problems.add(line, *problem)
             continue
-        cells[i] = layout.cell_at(r, c)
+        cells[i] = cell
     problems.raise_any()
 
     class_names = tuple(sorted(set(raw.classes)))
@@ -509,6 +509,30 @@ def read_orders(
             OrderDay(raw.day_labels[int(mine[0])], seconds[order], cells[order], classes[order])
         )
     return OrderBook(raw.source, tuple(days), class_names)
+
+
+def _place(
+    place: tuple[int, int] | str,
+    names: Mapping[str, Sequence[int]],
+    layout: Layout,
+    rows: int,
+    cols: int,
+) -> tuple[int, tuple[str, str, Any] | None]:
+    """An order's cell id, or -1 and its problem ``(column, message, value)``."""
+    if isinstance(place, str):
+        if place not in names:
+            match = difflib.get_close_matches(place, list(names), n=1, cutoff=0.5)
+            hint = f" (did you mean {match[0]!r}?)" if match else ""
+            return -1, ("location", f"is not a name in layout.locations{hint}", place)
+        r, c = (int(v) for v in names[place])
+        column, value = "location", place
+    else:
+        r, c = place
+        column, value = "row, col", [r, c]
+    message = _cell_problem(layout, rows, cols, r, c)
+    if message is not None:
+        return -1, (column, message, value)
+    return layout.cell_at(r, c), None
 
 
 def _cell_problem(layout: Layout, rows: int, cols: int, r: int, c: int) -> str | None:
