@@ -318,6 +318,56 @@ def test_parquet_reads_like_csv(tmp_path: Path) -> None:
     assert raw.seconds == [10.0, 5.5] and raw.places == [(1, 0), (2, 2)]
 
 
+def test_parquet_rows_go_through_the_csv_checks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # pyarrow is optional: a stand-in with its small API checks the glue, timestamps included.
+    import types
+    from datetime import datetime
+
+    data = {
+        "time": [datetime(2026, 3, 2, 6, 0, 30), datetime(2026, 3, 2, 6, 1), None],
+        "row": [1, 2, 3],
+        "col": [0, 2, 5],
+    }
+
+    table = types.SimpleNamespace(column_names=list(data), num_rows=3, to_pydict=lambda: data)
+    parquet = types.ModuleType("pyarrow.parquet")
+    parquet.ParquetFile = lambda path: types.SimpleNamespace(  # type: ignore[attr-defined]
+        metadata=types.SimpleNamespace(num_rows=3)
+    )
+    parquet.read_table = lambda path: table  # type: ignore[attr-defined]
+    pyarrow = types.ModuleType("pyarrow")
+    pyarrow.parquet = parquet  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "pyarrow", pyarrow)
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", parquet)
+    path = tmp_path / "o.parquet"
+    path.write_bytes(b"PAR1")
+    with pytest.raises(ScenarioError) as info:
+        read_order_rows(path, "o.parquet")
+    assert info.value.problems == [
+        "o.parquet:4: time: must be an ISO timestamp (YYYY-MM-DDTHH:MM:SS), as in the first "
+        "row, got ''"
+    ]
+    data["time"][2] = datetime(2026, 3, 3, 0, 0, 5)
+    raw = read_order_rows(path, "o.parquet")
+    assert raw.seconds == [21630.0, 21660.0, 5.0] and raw.timestamps
+    assert raw.day_labels == ["2026-03-02", "2026-03-02", "2026-03-03"]
+
+
+def test_parquet_without_pyarrow_says_so(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "pyarrow", None)
+    monkeypatch.setitem(sys.modules, "pyarrow.parquet", None)
+    path = tmp_path / "o.parquet"
+    path.write_bytes(b"PAR1")
+    with pytest.raises(ScenarioError) as info:
+        read_order_rows(path, "o.parquet")
+    assert str(info.value) == (
+        "o.parquet: (file): reading Parquet needs pyarrow (pip install pyarrow), "
+        "or export the orders as CSV"
+    )
+
+
 # ------------------------------------------------- the shipped scenario
 def test_orders_from_csv_conserves_and_replays() -> None:
     # 00:00-08:00: the first two hours of the shift (orders start at 06:00).
