@@ -134,7 +134,7 @@ def heatmap_png(
     cells = lut[idx]
     cells[blocked] = _BLOCKED
     img = np.repeat(np.repeat(cells, s, axis=0), s, axis=1)
-    line = max(1, s // 7)
+    line = max(1, s // 7) if s < 8 else max(2, s // 6)
     for r, c in entrances if entrances is not None else ():
         y, x = int(r) * s, int(c) * s
         block = img[y : y + s, x : x + s]
