@@ -8,8 +8,9 @@ the days so far) and once at the end with them. It prints, per day:
 * ``simulate``: seconds of simulation (the engine alone);
 * ``report``: seconds of all those writes, divided by the days;
 * the share ``report / simulate`` (target: at most 10 %), and the report
-  split into its parts: tables only (the per-day writes) and the final
-  write with figures, measured separately.
+  split into its parts: ``tables s/day``, the per-day table-only writes
+  divided by the days, and ``final s/run``, the one last write with the
+  figures (tables included).
 
 Timings on a shared machine are noisy: each report figure is the best of
 ``--repeat`` writes of the same days (the simulation runs once).
@@ -56,7 +57,7 @@ def main() -> None:
     print(f"python {platform.python_version()} on {platform.machine()}, {args.days} days each")
     print(
         f"{'scenario':<24} {'simulate s/day':>14} {'report s/day':>13} {'share':>7} "
-        f"{'tables s/day':>13} {'figures s/run':>14}"
+        f"{'tables s/day':>13} {'final s/run':>12}"
     )
     for name in args.scenarios:
         scenario = load_scenario(name, days=args.days)
@@ -72,7 +73,7 @@ def main() -> None:
         report = (tables + final) / args.days
         print(
             f"{name:<24} {sim:>14.3f} {report:>13.3f} {report / sim:>7.1%} "
-            f"{tables / args.days:>13.3f} {final:>14.3f}"
+            f"{tables / args.days:>13.3f} {final:>12.3f}"
         )
 
 

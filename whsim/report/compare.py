@@ -69,6 +69,7 @@ from whsim.report.render import (
     markdown_table,
     md_escape,
     stage_write,
+    sync_files,
 )
 from whsim.report.tables import (
     SEED_FLOAT_FORMAT,
@@ -369,6 +370,7 @@ def _write_compare_files(
     ctx.replays = replays
     atomic_write_text(out_dir / "compare.md", _compare_md(ctx))
     atomic_write_text(out_dir / "compare.html", _compare_html(ctx))
+    sync_files(out_dir)  # the charts were staged unsynced
 
 
 def compare_charts(

@@ -87,7 +87,13 @@ from whsim.report.markup import (
     md_escape,
 )
 from whsim.report.run_figures import Figures, draw_figures
-from whsim.report.staging import carry_replay, orders_log_csv, stage_write, stage_write_csv
+from whsim.report.staging import (
+    carry_replay,
+    orders_log_csv,
+    stage_write,
+    stage_write_csv,
+    sync_files,
+)
 from whsim.report.tables import (
     SEED_FLOAT_FORMAT,
     SEED_TABLE_TITLES,
@@ -257,6 +263,7 @@ def _write_run_files(
     )
     meta["files"] = sorted({p.name for p in out_dir.iterdir() if p.is_file()} | {"run.json"})
     stage_write(out_dir / "run.json", _dumps(meta) + "\n")
+    sync_files(out_dir)  # every file on disk before the staging folder is committed
 
 
 REPORT_MARKERS = ("run.json", "compare.md", "size.md")
