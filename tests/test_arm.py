@@ -227,6 +227,7 @@ def test_tabular_training_is_deterministic() -> None:
     assert a["success"].any()
 
 
+@pytest.mark.slow
 def test_kuka_training_is_deterministic() -> None:
     from whsim.experiments.arm_kuka import EXPERIMENT, train_dqn, train_reinforce
 
@@ -239,6 +240,7 @@ def test_kuka_training_is_deterministic() -> None:
     assert all(d.shape == (243,) and d.sum() == pytest.approx(1.0) for d in r["dists"].values())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("name", "overrides"),
     [("arm-rewards", {"runs": 1, "episodes": 15}), ("arm-kuka", {"algo": "both", "project": 4})],
@@ -325,6 +327,7 @@ def test_sampler_draws_from_its_own_generator() -> None:
     assert len(set(b)) > 5  # a near-uniform policy: many different actions
 
 
+@pytest.mark.slow
 def test_dqn_learns_project_3_in_a_ci_budget() -> None:
     """Measured (seed 0, defaults, 40 epochs, ~8 s): greedy success 0 at epoch 5, the goal
     reached greedily from epoch 20; the best checkpoint keeps that policy."""

@@ -102,6 +102,7 @@ def test_seed_t1_on_a_world():
     assert AsnasSwap().assign(v).tolist() == [A, NO_ORDER]
 
 
+@pytest.mark.slow
 def test_seed_t2_on_a_world():
     # E . . . . . .   R2 at 1, A at 3, R1 at 4, B at 6.
     w = seed_world("E......", [4, 1], [3, 6])
@@ -119,6 +120,7 @@ def test_dispatch_without_waiting_orders_assigns_nothing():
     assert Asnas().assign(w.view).tolist() == [NO_ORDER, NO_ORDER]
 
 
+@pytest.mark.slow
 def test_waiting_orders_only_and_order_ids_not_columns():
     # Order 0 is carried away, order 1 is lost (same cell), order 2 waits.
     w = seed_world("E....", [1, 4], [1, 1, 3])
@@ -185,6 +187,7 @@ costs = st.integers(1, 9).flatmap(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(costs, st.booleans())
 def test_small_and_numpy_paths_agree(cost, swap):
@@ -220,6 +223,7 @@ def test_paths_agree_on_many_random_instances():
             assert small == numpy_path
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(costs)
 def test_swap_result_has_no_improving_pair_and_never_costs_more(cost):
@@ -238,6 +242,7 @@ def test_swap_result_has_no_improving_pair_and_never_costs_more(cost):
     assert np.all(cost[assigned, cols[assigned]] < UNREACHABLE)
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(costs)
 def test_greedy_gives_each_robot_its_closest_free_order(cost):

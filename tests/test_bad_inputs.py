@@ -82,6 +82,7 @@ def test_corpus_is_large_and_complete() -> None:
     assert len(set(notes)) == len(notes), "each file is a different mistake"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_corpus_message(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
     from whsim.errors import ScenarioError
@@ -107,6 +108,7 @@ def whsim_validate(*files: str, cwd: Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 def test_corpus_through_the_cli() -> None:
     # One process for the whole corpus: validate reports every file's problems.
     proc = whsim_validate(*(f"{name}.yaml" for name in CASES), cwd=BAD)
@@ -117,6 +119,7 @@ def test_corpus_through_the_cli() -> None:
     assert not missing
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["robots-billion", "yaml-billion-laughs", "grid-walled-entrance"])
 def test_one_file_through_the_cli(name: str) -> None:
     proc = whsim_validate(f"{name}.yaml", cwd=BAD)
@@ -137,6 +140,7 @@ def _map_scenario(tmp_path: Path, rows: int, cols: int, pad: int = 0) -> str:
     return VALID.replace("  grid: |\n    ##E##\n    .....\n    .....\n", layout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("make", "message"),
     [
@@ -396,6 +400,7 @@ def _report(capsys: pytest.CaptureFixture[str], what: str, worker: Worker, befor
         )
 
 
+@pytest.mark.slow
 def test_random_bytes_never_crash(worker: Worker, capsys: pytest.CaptureFixture[str]) -> None:
     before = dict(worker.counts)
 
@@ -408,6 +413,7 @@ def test_random_bytes_never_crash(worker: Worker, capsys: pytest.CaptureFixture[
     _report(capsys, "random bytes", worker, before)
 
 
+@pytest.mark.slow
 def test_random_yaml_tokens_never_crash(worker: Worker, capsys: pytest.CaptureFixture[str]) -> None:
     before = dict(worker.counts)
 
@@ -421,6 +427,7 @@ def test_random_yaml_tokens_never_crash(worker: Worker, capsys: pytest.CaptureFi
     _report(capsys, "random YAML tokens", worker, before)
 
 
+@pytest.mark.slow
 def test_random_yaml_documents_never_crash(
     worker: Worker, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -105,6 +105,7 @@ def random_instance(rng: np.random.Generator, robots: int, max_orders: int, max_
     return layout, arrivals(list(zip(times.tolist(), cells.tolist(), strict=True))), horizon, starts
 
 
+@pytest.mark.slow
 def test_bound_is_at_least_the_one_robot_optimum():
     rng = np.random.default_rng(11)
     tight = 0
@@ -117,6 +118,7 @@ def test_bound_is_at_least_the_one_robot_optimum():
     assert tight >= 240  # tiny instances: usually exact
 
 
+@pytest.mark.slow
 def test_bound_is_at_least_the_two_robot_optimum_without_collisions():
     rng = np.random.default_rng(12)
     for _ in range(40):
@@ -162,6 +164,7 @@ def run_given(sc: Scenario, arr: Arrivals, policy: str) -> int:
     return int(res.fulfilled.sum())
 
 
+@pytest.mark.slow
 def test_exhaustive_search_is_at_least_the_policies_on_the_same_arrivals():
     # Checks the search's rules are no stricter than the engine's.
     rng = np.random.default_rng(13)
@@ -180,6 +183,7 @@ def test_exhaustive_search_is_at_least_the_policies_on_the_same_arrivals():
             assert bound >= best >= run_given(sc, arr, policy)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("horizon", "expected"), [(3, 0), (4, 1)])
 def test_earliest_drop_off_matches_the_engine(horizon, expected):
     # E . .  the robot stands on cell 2 (distance 2); the order arrives at
@@ -297,6 +301,7 @@ def fulfilled(robots: int, rate: float, horizon: int, day: int, policy: str) -> 
     return int(simulate_day(day_scenario(robots, rate, horizon), day, policy).fulfilled.sum())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("robots", "rate"), [(1, 300), (2, 900), (1, 3600), (2, 7200)])
 def test_bound_is_at_least_every_simulated_policy(robots, rate):
     sc = day_scenario(robots, rate, 600)

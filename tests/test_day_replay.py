@@ -41,6 +41,7 @@ def test_delta_stream_keeps_only_changes_and_merges_a_step() -> None:
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "make",
     [
@@ -118,6 +119,7 @@ def test_write_replay_checks_the_folder(tmp_path: Path) -> None:
     write_replay(folder, day=2)  # day 2's rows are untouched
 
 
+@pytest.mark.slow
 def test_run_replay_end_to_end(tmp_path: Path) -> None:
     """``whsim run --replay`` in a subprocess writes the page beside the report."""
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}

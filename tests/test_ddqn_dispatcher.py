@@ -129,6 +129,7 @@ def test_other_scenario_only_warns(tmp_path):
         d.reset(world.view, np.random.default_rng(0), _ctx("seed-replica"))
 
 
+@pytest.mark.slow
 def test_shipped_model_runs_a_short_day_deterministically():
     assert default_model_path().is_file()
     scn = load_scenario("seed-replica", horizon=3600, days=1)
@@ -138,6 +139,7 @@ def test_shipped_model_runs_a_short_day_deterministically():
     assert int(a["orders_fulfilled"].iloc[0]) > 0.8 * int(a["orders_arrived"].iloc[0])
 
 
+@pytest.mark.slow
 def test_short_training_is_deterministic(tmp_path):
     from policies.learning.assign import train_assign
 
@@ -205,6 +207,7 @@ def test_default_model_is_chosen_by_scenario(tmp_path):
     assert d.model.meta["path"] == str(own)
 
 
+@pytest.mark.slow
 def test_training_validates_periodically_and_keeps_the_best(tmp_path):
     from policies.learning.assign import VALIDATION_DAY0, train_assign
 
@@ -233,6 +236,7 @@ def test_training_validates_periodically_and_keeps_the_best(tmp_path):
     assert f"({best:+.1f}/day)" in report and "Command: `whsim train" in report
 
 
+@pytest.mark.slow
 def test_run_model_option(tmp_path, capsys):
     from whsim.cli import main
 

@@ -96,6 +96,7 @@ def tiny_trained(tmp_path_factory) -> tuple[Path, object]:
 
 
 # ------------------------------------------------------------------- env
+@pytest.mark.slow
 @pytest.mark.parametrize("obs", ["flat", "grid"])
 @pytest.mark.parametrize("method", ["m1", "m4", "m5"])
 def test_env_passes_the_checker(obs: str, method: str) -> None:
@@ -272,6 +273,7 @@ def _short(tmp: Path, name: str, steps: int = 800) -> TrainSettings:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("method", "obs"), [("m4", "flat"), ("m3", "grid"), ("m5", "flat")])
 def test_joint_cnn_and_pickup_variants_train(tmp_path: Path, method: str, obs: str) -> None:
     s = _short(tmp_path, method, steps=300)
@@ -285,6 +287,7 @@ def test_joint_cnn_and_pickup_variants_train(tmp_path: Path, method: str, obs: s
     assert result.evals and (result.out / "report.md").is_file()
 
 
+@pytest.mark.slow
 def test_short_training_is_deterministic(tmp_path: Path) -> None:
     a = train_superagent(_short(tmp_path, "a"))
     b = train_superagent(_short(tmp_path, "b"))
@@ -295,6 +298,7 @@ def test_short_training_is_deterministic(tmp_path: Path) -> None:
         assert torch.equal(v, sb.online.state_dict()[k])
 
 
+@pytest.mark.slow
 def test_tiny_floor_is_learned(tiny_trained) -> None:
     tmp, result = tiny_trained
     env = DispatchEnv(load_scenario(tmp / "tiny.yaml"), "m1", episode_steps=200)
@@ -312,6 +316,7 @@ def test_tiny_floor_is_learned(tiny_trained) -> None:
     assert greedy >= 18, (greedy, random_orders)
 
 
+@pytest.mark.slow
 def test_trained_model_runs_in_the_engine(tiny_trained) -> None:
     tmp, result = tiny_trained
     model = result.out / "model.pt"
@@ -322,6 +327,7 @@ def test_trained_model_runs_in_the_engine(tiny_trained) -> None:
     assert run.complete and run.days[0].fulfilled.sum() >= 10
 
 
+@pytest.mark.slow
 def test_cli_train_writes_and_resumes(tmp_path: Path) -> None:
     from whsim.cli import main
 
@@ -346,6 +352,7 @@ def test_cli_train_writes_and_resumes(tmp_path: Path) -> None:
     assert "asnas-swap orders" in report and "learning_curve.png" in report
 
 
+@pytest.mark.slow
 def test_interrupt_leaves_a_usable_checkpoint(tmp_path: Path) -> None:
     def stop(t, total, sps, ret):
         if t == 500:
@@ -387,6 +394,7 @@ def test_bad_model_files(tmp_path: Path) -> None:
         SuperAgent.load(old)
 
 
+@pytest.mark.slow
 def test_loaded_behaviour_table(tiny_trained) -> None:
     from whsim.training import loaded_behaviour
 

@@ -123,6 +123,7 @@ class Spy:
 
 
 # ------------------------------------------------------- below the threshold
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DISPATCHERS))
 @pytest.mark.parametrize("chaining", [False, True])
 def test_below_the_threshold_the_answer_is_the_exact_one(name, chaining):
@@ -142,6 +143,7 @@ def test_below_the_threshold_the_answer_is_the_exact_one(name, chaining):
         assert spy.calls == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DISPATCHERS))
 def test_the_threshold_is_robots_times_waiting_orders(name):
     layout, demand = warehouse()
@@ -180,6 +182,7 @@ def with_twins(cost: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return cost, twin
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(costs, st.integers(0, 6), st.integers(0, 2**32 - 1))
 def test_greedy_through_candidate_lists_is_greedy(cost, k, seed):
@@ -197,6 +200,7 @@ def test_greedy_through_candidate_lists_is_greedy(cost, k, seed):
             assert np.array_equal(seeded[0], near) and np.array_equal(seeded[1], near_cost)
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None)
 @given(costs, st.integers(1, 6))
 def test_nearest_columns_are_a_prefix_of_cost_then_column(cost, k):
@@ -225,6 +229,7 @@ def test_asnas_without_swap_is_exact_above_the_threshold_too(chaining):
 
 
 # ------------------------------------------------------------ the cost cache
+@pytest.mark.slow
 @pytest.mark.parametrize("chaining", [False, True])
 @pytest.mark.parametrize("recent", [3, 64])
 def test_order_fields_give_the_exact_costs_tick_by_tick(chaining, recent):
@@ -273,6 +278,7 @@ def test_order_fields_with_orders_seen_out_of_id_order():
         assert np.array_equal(got, assignment_costs(view, orders, False)[robots])
 
 
+@pytest.mark.slow
 def test_order_fields_over_budget_fall_back_to_the_layout():
     layout, demand = warehouse()
     world = random_world(layout, demand, 150, 100, seed=4)
@@ -298,6 +304,7 @@ def split_floor(rows: int, cols: int) -> Layout:
     return Layout(free, [(0, 0), (0, cols - 1)], name=f"split {rows}x{cols}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("rows", "cols"), [(12, 30), (260, 260)])
 @pytest.mark.parametrize("chaining", [False, True])
 def test_order_fields_keep_unreachable_pairs_unreachable(rows, cols, chaining):
@@ -404,6 +411,7 @@ def swap_nearest_numpy(cost, columns, nearest, nearest_cost):
     return a
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(costs, st.integers(1, 6), st.integers(0, 2**32 - 1))
 def test_swap_rounds_give_the_numpy_formulation_s_answer(cost, k, seed):
@@ -436,6 +444,7 @@ def _plain(kernel):
     return getattr(kernel, "py_func", kernel)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(costs, st.integers(0, 5), st.integers(0, 2**32 - 1))
 def test_compiled_kernels_equal_their_python_source(cost, k, seed):
@@ -459,6 +468,7 @@ def test_compiled_kernels_equal_their_python_source(cost, k, seed):
 MEDIUM = [(140, 120), (200, 150), (80, 250), (300, 60)]  # above both thresholds
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DISPATCHERS))
 @pytest.mark.parametrize("chaining", [False, True])
 def test_pruned_assignments_are_valid(name, chaining):
@@ -482,6 +492,7 @@ def test_pruned_assignments_are_valid(name, chaining):
         world.assign(out)  # the world's own checks accept it
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("chaining", [False, True])
 def test_pruned_costs_stay_within_the_stated_factor(chaining):
     layout, demand = warehouse()
@@ -502,6 +513,7 @@ def test_pruned_costs_stay_within_the_stated_factor(chaining):
     assert worst["hungarian"] >= 1.0  # never below the optimum
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(costs, st.integers(1, 6))
 def test_pruned_swap_only_exchanges_and_never_costs_more(cost, k):
@@ -528,6 +540,7 @@ def test_pruned_swap_only_exchanges_and_never_costs_more(cost, k):
             assert own_o + cost[h, j] - cost[o, j] - cross <= 0
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(costs, st.integers(1, 6))
 def test_sparse_hungarian_is_valid_and_exact_with_every_pair(cost, k):
@@ -552,6 +565,7 @@ def test_sparse_hungarian_is_valid_and_exact_with_every_pair(cost, k):
 
 
 # ---------------------------------------------------------------- determinism
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DISPATCHERS))
 def test_same_state_same_answer_whatever_came_before(name):
     # A dispatcher that ran 30 ticks (its order pool in some slot order, its
@@ -583,6 +597,7 @@ def scaled(robots: int, per_hour: float, horizon: int) -> Scenario:
     return parse_scenario(buf.getvalue(), source=f"{robots} robots", base_dir=base.base_dir)
 
 
+@pytest.mark.slow
 def test_a_day_on_the_pruned_path_replays_exactly():
     scenario = scaled(100, 20000.0, 240)
 

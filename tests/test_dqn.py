@@ -173,6 +173,7 @@ def _short_run(seed: int, **overrides):
     return [e["return"] for e in episodes], _params(agent.online)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "overrides", [{}, {"double": True, "dueling": True, "prioritized": True, "tau": 0.01}]
 )
@@ -185,6 +186,7 @@ def test_same_seed_same_learning_curve_and_parameters(overrides):
     assert returns_c != returns_a or not torch.equal(params_c[0], params_a[0])
 
 
+@pytest.mark.slow
 def test_train_logs_episodes_and_steps_to_csv_with_success(tmp_path):
     env = BitFlipEnv(4)
     agent = DQNAgent(8, 4, DQNConfig(learning_starts=32, batch_size=16, hidden=(16,)))
@@ -296,6 +298,7 @@ EVAL_EPISODES = 10
 EVAL_SEED = 1_000
 
 
+@pytest.mark.slow
 def test_dqn_solves_cartpole_within_budget():
     config = replace(CARTPOLE_CONFIG, seed=0)
     env, eval_env = gym.make("CartPole-v1"), gym.make("CartPole-v1")

@@ -72,6 +72,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "policy", "horizon"), CASES)
 def test_skip_idle_gives_identical_results(name, policy, horizon):
     fast = day(name, 1, policy, horizon, skip_idle=True)
@@ -95,12 +96,14 @@ def test_skip_idle_is_really_skipping_on_the_seed_floor():
     assert fast.ticks < HORIZON // 2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "policy", "horizon"), CASES)
 def test_same_seed_same_results(name, policy, horizon):
     again = simulate_day(scenario(name, horizon), 1, policy)
     assert_same_day(day(name, 1, policy, horizon), again)
 
 
+@pytest.mark.slow
 def test_different_seeds_differ():
     a = day("seed-replica")
     b = day("seed-replica", seed=12345)
@@ -108,12 +111,14 @@ def test_different_seeds_differ():
     assert not np.array_equal(a.arrivals_by_cell, b.arrivals_by_cell)
 
 
+@pytest.mark.slow
 def test_different_days_differ():
     a, b = day("seed-replica", 1), day("seed-replica", 2)
     assert a.day == 1 and b.day == 2
     assert not a.orders["arrival"].equals(b.orders["arrival"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["seed-replica", "seed-replica-congested"])
 def test_common_random_numbers_across_policies(name):
     logs = [day(name, 1, p).orders for p in ("asnas", "asnas-swap", "random")]
@@ -142,6 +147,7 @@ def test_orders_are_conserved_and_counters_agree(name, policy, horizon):
     assert np.array_equal(r.visits.sum(axis=1), r.distance)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "policy", "horizon"), CASES)
 def test_order_log_has_one_row_per_arrival(name, policy, horizon):
     sc = scenario(name, horizon)
@@ -210,6 +216,7 @@ def test_engine_arrivals_come_from_the_day_child_streams():
     assert np.array_equal(engine.arrivals.classes, want.classes)
 
 
+@pytest.mark.slow
 def test_simulate_runs_days_in_order_with_their_own_seeds():
     sc = scenario("seed-replica")
     run = simulate(sc, "asnas", days=2)
@@ -220,6 +227,7 @@ def test_simulate_runs_days_in_order_with_their_own_seeds():
     assert len(log) == sum(len(d.orders) for d in run.days)
 
 
+@pytest.mark.slow
 def test_run_until_then_run_equals_one_run():
     sc = scenario("seed-replica-congested")
     e = new_engine(sc, 1)

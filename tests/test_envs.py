@@ -146,6 +146,7 @@ def test_sensor_index_is_a_bijection() -> None:
         decode_sensors(405)
 
 
+@pytest.mark.slow
 def test_sensor_fault_changes_only_the_chosen_sensor_at_the_rate() -> None:
     p, n = 0.6, 3000
     env = GridNavEnv(sensor_fault=p, fault_sensor=2, start="random")

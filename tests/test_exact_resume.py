@@ -161,6 +161,7 @@ def _stop_after_days(days: int) -> Callable:
     return progress
 
 
+@pytest.mark.slow
 def test_assign_resume_between_days_is_exact(assign_reference: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt) as exc:
@@ -172,6 +173,7 @@ def test_assign_resume_between_days_is_exact(assign_reference: Path, tmp_path: P
     assert days == [str(d) for d in range(1, len(days) + 1)]  # no day skipped or repeated
 
 
+@pytest.mark.slow
 def test_assign_resume_mid_day_and_twice_is_exact(
     assign_reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -197,6 +199,7 @@ def test_assign_resume_mid_day_and_twice_is_exact(
     _assert_same_run(assign_reference, out, ("validation.csv",))
 
 
+@pytest.mark.slow
 def test_assign_resume_refuses_what_it_cannot_continue(
     assign_reference: Path, tmp_path: Path
 ) -> None:
@@ -250,6 +253,7 @@ def _stop_at(step: int) -> Callable:
     return progress
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["m1", "m4"])
 def test_superagent_resume_is_exact(
     tmp_path: Path, method: str, monkeypatch: pytest.MonkeyPatch
@@ -303,6 +307,7 @@ def test_superagent_resume_refuses_what_it_cannot_continue(tmp_path: Path) -> No
 
 
 # -------------------------------------------------------------------- the CLI
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["assign", "m1"])
 def test_cli_resume_errors_exit_2_in_one_line(
     tmp_path: Path, method: str, capsys: pytest.CaptureFixture

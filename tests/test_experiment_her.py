@@ -53,6 +53,7 @@ def test_registered_and_quick_config():
     assert EXPERIMENT.make_config({"n_bits": (6, 7)}).n_bits == (6, 7)
 
 
+@pytest.mark.slow
 def test_tiny_run_tables_and_columns(tiny_report):
     tables = _tables(tiny_report)
     assert set(tables) == {
@@ -94,6 +95,7 @@ def test_tiny_run_tables_and_columns(tiny_report):
     assert tiny_report.seeds["training"] == [0, 1]
 
 
+@pytest.mark.slow
 def test_write_experiment_files(tiny_report, tmp_path):
     out = write_experiment(tiny_report, tmp_path / "her", command=["whsim", "test"])
     for name in ("report.md", "report.html", "config.json", "run.json", "results.csv"):
@@ -106,6 +108,7 @@ def test_write_experiment_files(tiny_report, tmp_path):
     assert "Seed 000 and the HER paper" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_same_config_same_tables(tiny_report):
     again = run(TINY, no_progress)
     first, second = _tables(tiny_report), _tables(again)
@@ -114,6 +117,7 @@ def test_same_config_same_tables(tiny_report):
     assert tiny_report.summary == again.summary
 
 
+@pytest.mark.slow
 def test_her_solves_six_bits():
     cfg = HerBitflipConfig(
         n_bits=(6,), budget_per_bit=200, seeds=1, eval_points=3, final_strategy=False

@@ -144,6 +144,7 @@ def test_rolling_and_settle() -> None:
     assert settle_episode(np.array([100.0] * 20), 18) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAV)
 def test_nav_experiment_tiny_run_writes_a_complete_report(name: str, tmp_path) -> None:
     exp = get_experiment(name)
@@ -161,6 +162,7 @@ def test_nav_experiment_tiny_run_writes_a_complete_report(name: str, tmp_path) -
     assert any(p.suffix == ".png" for p in out.iterdir())
 
 
+@pytest.mark.slow
 def test_nav_sensor_q_reports_identical_storages_and_memory() -> None:
     exp = get_experiment("nav-sensor-q")
     report = exp.run(exp.make_config(TINY["nav-sensor-q"]), no_progress)
@@ -173,6 +175,7 @@ def test_nav_sensor_q_reports_identical_storages_and_memory() -> None:
     assert "identical" in report.summary
 
 
+@pytest.mark.slow
 def test_nav_tables_are_reproducible() -> None:
     exp = get_experiment("nav-sensor-fault")
     cfg = exp.make_config(TINY["nav-sensor-fault"])
@@ -181,6 +184,7 @@ def test_nav_tables_are_reproducible() -> None:
     pd.testing.assert_frame_equal(a, b)
 
 
+@pytest.mark.slow
 def test_cli_experiment_list_and_quick_run(tmp_path, capsys) -> None:
     assert _cli(["experiment", "list"]) == 0
     listed = capsys.readouterr().out
@@ -201,6 +205,7 @@ def test_cli_experiment_list_and_quick_run(tmp_path, capsys) -> None:
     assert "--force" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_tuple_options_and_bad_values(tmp_path, capsys) -> None:
     out = tmp_path / "f"
     code = _cli(

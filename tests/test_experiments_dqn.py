@@ -147,6 +147,7 @@ def test_collision_counter_counts_refused_moves_per_episode():
 
 
 # -- hospital-dqn ------------------------------------------------------------
+@pytest.mark.slow
 def test_hospital_report_structure(hospital_report):
     report = hospital_report
     assert report.name == "hospital-dqn"
@@ -189,6 +190,7 @@ def test_hospital_report_structure(hospital_report):
     assert all(png.startswith(b"\x89PNG") for png in figures.values())
 
 
+@pytest.mark.slow
 def test_hospital_curves_bookkeeping(hospital_report):
     tables = _tables(hospital_report)
     curves = tables["curves"]
@@ -214,6 +216,7 @@ def test_hospital_curves_bookkeeping(hospital_report):
     assert (tests.loc[tests["success"], "steps"] >= 16).all()
 
 
+@pytest.mark.slow
 def test_hospital_variants_differ_and_runs_are_deterministic(hospital_report):
     again = get_experiment("hospital-dqn").run(TINY_HOSPITAL, no_progress)
     first, second = _tables(hospital_report), _tables(again)
@@ -230,6 +233,7 @@ def test_hospital_rejects_unknown_variant():
         get_experiment("hospital-dqn").run(replace(TINY_HOSPITAL, variants=("ddpg",)), no_progress)
 
 
+@pytest.mark.slow
 def test_hospital_write_experiment(hospital_report, tmp_path):
     out = write_experiment(hospital_report, tmp_path / "h", command=["whsim", "experiment"])
     for name in ("report.md", "report.html", "config.json", "run.json", "performance.csv"):
@@ -258,6 +262,7 @@ def test_hospital_defaults_follow_seed_003_and_quick_is_smaller():
 
 
 # -- cartpole-sensitivity ----------------------------------------------------
+@pytest.mark.slow
 def test_cartpole_report_structure(cartpole_report):
     report = cartpole_report
     assert report.name == "cartpole-sensitivity"
@@ -292,6 +297,7 @@ def test_cartpole_report_structure(cartpole_report):
     assert set(_figures(report)) == {"eval_curves", "train_curves"}
 
 
+@pytest.mark.slow
 def test_cartpole_evaluation_schedule(cartpole_report):
     tables = _tables(cartpole_report)
     evals, train = tables["eval_curves"], tables["train_curves"]
@@ -316,6 +322,7 @@ def test_cartpole_evaluation_schedule(cartpole_report):
     assert (t05["epsilon"] > 0.05).all()
 
 
+@pytest.mark.slow
 def test_cartpole_runs_are_deterministic(cartpole_report):
     again = get_experiment("cartpole-sensitivity").run(TINY_CARTPOLE, no_progress)
     first, second = _tables(cartpole_report), _tables(again)
@@ -323,6 +330,7 @@ def test_cartpole_runs_are_deterministic(cartpole_report):
         pd.testing.assert_frame_equal(first[stem], second[stem])
 
 
+@pytest.mark.slow
 def test_cartpole_write_experiment(cartpole_report, tmp_path):
     out = write_experiment(cartpole_report, tmp_path / "c")
     for name in ("report.md", "report.html", "config.json", "run.json", "grid.csv"):

@@ -29,6 +29,7 @@ a warning.
 from __future__ import annotations
 
 import ast
+import functools
 import itertools
 import warnings
 from collections.abc import Iterator
@@ -41,6 +42,12 @@ TESTS = ROOT / "tests"
 
 
 # ------------------------------------------------------------- the modules
+@functools.cache
+def _parse(path: Path) -> ast.Module:
+    """A source file's tree, read once per session (the checks walk each file several times)."""
+    return ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+
+
 def package_modules() -> dict[str, Path]:
     """Dotted name -> source file of every module of the packages."""
     found = {}
@@ -131,7 +138,7 @@ def registries(modules: dict[str, Path]) -> dict[str, set[str]]:
     """
     names: dict[str, set[str]] = {}
     for path in modules.values():
-        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        for node in ast.walk(_parse(path)):
             if not isinstance(node, ast.Dict) or not node.keys:
                 continue
             pairs = list(zip(node.keys, node.values, strict=True))
@@ -212,7 +219,7 @@ def read_test_file(path: Path, base: Path = TESTS, *, marks: bool = True) -> Fil
     """
     rel = path.relative_to(base).with_suffix("")
     module = ".".join(rel.parts)
-    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    tree = _parse(path)
     aliases = _slow_aliases(tree) | {"slow"}
     whole_file_slow = marks and _file_is_slow(tree, aliases)
     if not marks:
@@ -280,7 +287,7 @@ def fast_reach(*, marks: bool = True) -> tuple[set[str], dict[str, Path]]:
             continue
         reached.add(name)
         path = modules[name]
-        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        tree = _parse(path)
         at_import = list(_import_time_nodes(tree.body))
         loads = _imports(at_import, name, path.name == "__init__.py")
         # A class attribute naming a registered policy (ddqn's ``navigator = "park"``).

@@ -111,6 +111,7 @@ def random_assignment(w: World, rng: np.random.Generator) -> np.ndarray:
     return a
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize("seed", range(60))
 def test_compiled_tick_equals_numpy_tick_on_random_worlds(seed: int) -> None:
@@ -319,6 +320,7 @@ DAYS = [
 ]
 
 
+@pytest.mark.slow
 @needs_numba
 @pytest.mark.parametrize(("name", "policy", "horizon"), DAYS)
 def test_fast_day_equals_plain_day(monkeypatch, name: str, policy: str | None, horizon: int):

@@ -16,6 +16,8 @@ from whsim.engine import simulate
 from whsim.report.render import write_run
 from whsim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow
+
 GOLDEN = Path(__file__).parent / "golden"
 CASES = {
     "seed-replica-asnas-swap": ("seed-replica", "asnas-swap"),

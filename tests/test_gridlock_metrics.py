@@ -134,6 +134,7 @@ def test_a_day_shorter_than_the_window_uses_the_whole_day() -> None:
 
 
 # ------------------------------------------------------------- banner, report
+@pytest.mark.slow
 def test_banner_names_the_frozen_robots_and_cells(tmp_path: Path) -> None:
     sc = corridor()
     run = one_run(sc, gridlocked_day(sc))
@@ -202,6 +203,7 @@ def test_long_lists_are_capped() -> None:
 
 
 # ------------------------------------------------------------- a normal day
+@pytest.mark.slow
 def test_a_normal_seed_replica_day_has_no_gridlock(tmp_path: Path) -> None:
     run = simulate(load_scenario("seed-replica", horizon=7200, days=1), "asnas-swap")
     (day,) = run.days
@@ -223,6 +225,7 @@ def test_a_normal_seed_replica_day_has_no_gridlock(tmp_path: Path) -> None:
     assert pd.read_csv(out / "frozen.csv").empty
 
 
+@pytest.mark.slow
 def test_cli_run_without_gridlock_prints_no_warning(tmp_path: Path) -> None:
     args = ["run", "seed-replica", "--horizon", "900", "--days", "1", "--out", "r", "--json"]
     proc = subprocess.run(

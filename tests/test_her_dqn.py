@@ -82,6 +82,7 @@ def _run(use_her: bool, budget: int = BUDGET, **overrides) -> tuple[DQNAgent, li
     return agent, episodes
 
 
+@pytest.mark.slow
 def test_her_dqn_solves_bitflip_10_and_plain_dqn_does_not():
     her_agent, her_eps = _run(use_her=True)
     plain_agent, plain_eps = _run(use_her=False)
@@ -113,6 +114,7 @@ def test_relabelled_successes_are_terminal_and_rewarded():
     np.testing.assert_array_equal(batch.rewards, np.where(reached, 0.0, -1.0))
 
 
+@pytest.mark.slow
 def test_same_seed_same_curve_and_parameters():
     a, eps_a = _run(use_her=True, budget=400)
     b, eps_b = _run(use_her=True, budget=400)

@@ -64,6 +64,7 @@ def random_costs(rng: np.random.Generator, max_side: int = 5) -> np.ndarray:
 
 
 # --------------------------------------------------------- brute force
+@pytest.mark.slow
 def test_matches_brute_force_on_random_instances():
     rng = np.random.default_rng(3)
     for _ in range(600):
@@ -201,6 +202,7 @@ def seed_day(policy: str) -> DayResult:
     return simulate_day(load_scenario("seed-replica", horizon=3600, days=1), 1, policy)
 
 
+@pytest.mark.slow
 def test_seed_replica_day_runs_and_conserves_orders():
     res = seed_day("hungarian")
     o = res.orders

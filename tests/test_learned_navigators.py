@@ -166,6 +166,7 @@ def test_shipped_files_carry_schema_and_training_record() -> None:
     assert dqn.path.stat().st_size < 500_000 and nav.path.stat().st_size < 500_000
 
 
+@pytest.mark.slow
 def test_shipped_table_reaches_goals_on_an_easy_floor() -> None:
     # An open 8 x 8 floor the table never saw, no humans, pure greedy: deterministic.
     lay = Layout.from_ascii(OPEN, name="open")
@@ -187,6 +188,7 @@ def test_dqn_forward_pass_in_numpy_matches_torch() -> None:
     np.testing.assert_allclose(nav.net(x), want, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("navigator", ["sensor-q", "dqn"])
 def test_learned_navigators_drive_an_engine_day_deterministically(navigator: str) -> None:
     from whsim.engine import simulate
@@ -243,6 +245,7 @@ def test_bad_model_files_raise_model_file_error(tmp_path: Path) -> None:
 
 
 # ----------------------------------------------------------------------- CLI
+@pytest.mark.slow
 def test_cli_runs_sensor_q(tmp_path: Path) -> None:
     from whsim.cli import main
 
@@ -256,6 +259,7 @@ def test_cli_runs_sensor_q(tmp_path: Path) -> None:
     assert any(out.rglob("summary.csv"))
 
 
+@pytest.mark.slow
 def test_training_is_deterministic(tmp_path: Path) -> None:
     from policies.navigation.train import train_sensor_q
 
@@ -284,6 +288,7 @@ def test_scenario_yaml_selects_a_learned_navigator(tmp_path: Path) -> None:
     assert run.navigator.startswith("sensor-q") and "epsilon=0.0" in run.navigator
 
 
+@pytest.mark.slow
 def test_sensor_q_navigator_imports_without_gymnasium() -> None:
     """The core install has no gymnasium; the tabular navigator must not need it."""
     import subprocess

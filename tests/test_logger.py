@@ -37,6 +37,7 @@ def test_missing_tensorboard_is_skipped_or_a_clear_error(tmp_path, monkeypatch) 
         TrainLogger(None, tmp_path / "tb", require_tensorboard=True)
 
 
+@pytest.mark.slow
 def test_dqn_training_writes_csv_and_tensorboard_events(tmp_path) -> None:
     pytest.importorskip("torch")
     if not logger_mod.tensorboard_available():

@@ -168,6 +168,7 @@ def test_env_checker_and_registration() -> None:
     env.close()
 
 
+@pytest.mark.slow
 def test_tiny_experiment_writes_a_complete_report(tmp_path) -> None:
     exp = get_experiment("maze")
     cfg = exp.make_config({"levels": (1, 2), "episodes": 4, "eval_episodes": 1, "bands": 2})
@@ -193,6 +194,7 @@ def test_tiny_experiment_writes_a_complete_report(tmp_path) -> None:
     assert "seed 004" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_tables() -> None:
     cfg = MazeConfig(method="A", levels=(1,), episodes=6, eval_episodes=1, seed=5)
     one, two = train_curriculum(cfg), train_curriculum(cfg)
@@ -202,6 +204,7 @@ def test_same_seed_gives_identical_tables() -> None:
     assert not np.array_equal(one["q"], other["q"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", ["A", "B"])
 def test_level_1_is_learned(method: str) -> None:
     cfg = MazeConfig(method=method, levels=(1,), episodes=60, eval_episodes=10, seed=0)
@@ -212,6 +215,7 @@ def test_level_1_is_learned(method: str) -> None:
     assert (out["evals"].outcome == "success").mean() >= 0.5
 
 
+@pytest.mark.slow
 def test_method_a_learns_the_curriculum_through_level_3() -> None:
     """Levels 2 and 3 (the curves and the sharp turns) are learned by method A.
 

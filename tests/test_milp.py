@@ -85,6 +85,7 @@ def test_solution_is_optimal_against_brute_force(robots, n, k):
         assert (on_time, busy, -travel) == brute_force(inst)
 
 
+@pytest.mark.slow
 def test_routes_keep_the_rules():
     rng = np.random.default_rng(7)
     for _ in range(20):
@@ -206,6 +207,7 @@ def assert_same_day(a: DayResult, b: DayResult, same_ticks: bool = True) -> None
     pd.testing.assert_frame_equal(ta[REPLAYED], tb[REPLAYED])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("latency", ["0", "3"])
 def test_same_seed_days_replay_exactly(latency):
     a = run_day(f"milp:latency={latency}")
@@ -216,10 +218,12 @@ def test_same_seed_days_replay_exactly(latency):
     assert set(a.traces["latency_trace"]["status"]) == {"OPTIMAL"}
 
 
+@pytest.mark.slow
 def test_skip_idle_gives_identical_results():
     assert_same_day(run_day("milp:latency=3"), run_day("milp:latency=3", skip_idle=False), False)
 
 
+@pytest.mark.slow
 def test_orders_are_conserved():
     c = run_day("milp:latency=3").order_counts()
     assert c["arrived"] == c["fulfilled"] + c["carried"] + c["waiting"] + c["lost"]
@@ -231,6 +235,7 @@ def save_trace(day: DayResult, path) -> None:
     trace.assign(day=day.day)[["day", *trace.columns]].to_csv(path, index=False)
 
 
+@pytest.mark.slow
 def test_a_trace_replays_the_day_that_recorded_it(tmp_path):
     rec = run_day("milp:latency=3")
     save_trace(rec, tmp_path / "latency_trace.csv")
@@ -239,6 +244,7 @@ def test_a_trace_replays_the_day_that_recorded_it(tmp_path):
     assert_same_day(rec, run_day(f"milp:latency=trace:{tmp_path / 'latency_trace.csv'}"))
 
 
+@pytest.mark.slow
 def test_a_measured_trace_replays_exactly(tmp_path, monkeypatch):
     # A fake wall clock: solve i "takes" 0.5 .. 4.5 s, so latencies vary 1..5 steps.
     calls = itertools.count()
@@ -260,6 +266,7 @@ def test_a_measured_trace_replays_exactly(tmp_path, monkeypatch):
     assert_same_day(rec, replay)
 
 
+@pytest.mark.slow
 def test_a_trace_from_another_run_is_refused(tmp_path):
     save_trace(run_day("milp:latency=3"), tmp_path / "latency_trace.csv")
     with pytest.raises(ModelFileError, match="replay it with the scenario"):

@@ -94,6 +94,7 @@ def test_flipped_navigator_table_is_refused(tmp_path: Path) -> None:
         QLearner.load(bad)
 
 
+@pytest.mark.slow
 def test_flipped_bytes_exit_2_with_one_error_line(tmp_path: Path) -> None:
     bad = tmp_path / "flip.pt"
     _flip(DDQN, bad)
@@ -118,6 +119,7 @@ def test_crafted_pickle_gets_one_line_torch_summary(tmp_path: Path) -> None:
     assert "\n" not in msg and "\x1b" not in msg
 
 
+@pytest.mark.slow
 def test_crafted_file_cli_prints_one_error_line(tmp_path: Path) -> None:
     crafted = tmp_path / "crafted.pt"
     torch.save({"format": "whsim.assign", "x": np.random.default_rng(0)}, crafted)
@@ -150,6 +152,7 @@ def test_pick_station_model_not_a_model_is_one_clear_line(tmp_path: Path) -> Non
     assert msg == f"pick_station.model: {text}: {want}"
 
 
+@pytest.mark.slow
 def test_other_scenario_warns_once_in_cli_style(tmp_path: Path) -> None:
     other = ROOT / "policies/dispatch/models/ddqn-seed-replica-congested.pt"
     r = _cli("run", "seed-replica", "--policy", f"ddqn:model={other}", "--horizon", "50",
@@ -198,6 +201,7 @@ def test_old_file_without_sidecar_loads_with_one_warning(tmp_path: Path) -> None
     assert model.meta["scenario"] == "seed-replica"
 
 
+@pytest.mark.slow
 def test_old_file_cli_prints_one_warning(tmp_path: Path) -> None:
     old = tmp_path / "old.pt"
     shutil.copy(DDQN, old)
@@ -266,6 +270,7 @@ def test_modelfile_is_floor_zero() -> None:
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+@pytest.mark.slow
 def test_stamp_an_old_file_from_the_command_line(tmp_path: Path) -> None:
     old = tmp_path / "old.pt"
     shutil.copy(DDQN, old)
@@ -281,6 +286,7 @@ def test_stamp_an_old_file_from_the_command_line(tmp_path: Path) -> None:
     assert (prov.scenario, prov.method, prov.extra) == ("seed-replica", "ddqn", {})
 
 
+@pytest.mark.slow
 def test_shipped_model_on_another_scenario_warns_once_without_internal_paths(
     tmp_path: Path,
 ) -> None:

@@ -195,6 +195,7 @@ def frozen_end(engine: DayEngine) -> int:
     return int(engine.result().summary()["frozen_end"])
 
 
+@pytest.mark.slow
 def test_dead_end_entrance_below_the_fleet_size_does_not_deadlock() -> None:
     """A notch entrance (one neighbour) holding 1 robot, 8 robots returning to it when idle."""
     grid = """
@@ -257,6 +258,7 @@ class Twin(PIBT):
         return got
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 4, 18, 21, 38])
 def test_compiled_kernel_equals_the_reference_on_random_floors(seed: int) -> None:
     sc = random_scenario(seed, horizon=400)
@@ -264,6 +266,7 @@ def test_compiled_kernel_equals_the_reference_on_random_floors(seed: int) -> Non
     eng.run()
 
 
+@pytest.mark.slow
 @settings(
     max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
 )
@@ -282,6 +285,7 @@ def test_no_gridlock_on_random_floors(seed: int) -> None:
     assert frozen_end(eng) == 0, (seed, world.layout.to_ascii())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [2, 21, 38, 77])
 def test_skipping_quiet_stretches_equals_ticking_every_step(seed: int) -> None:
     """Low demand on random floors with dead ends and humans: long quiet stretches."""
@@ -310,6 +314,7 @@ def test_a_pibt_scenario_run_on_shortest_path_is_labelled_so() -> None:
     assert policy_label(d, n, scenario_navigator(scn)) == "asnas-swap"
 
 
+@pytest.mark.slow
 def test_same_seed_same_tables() -> None:
     sc = load_scenario("aisles", horizon=1200, days=1)
     a = simulate(sc, "asnas-swap", navigator="pibt")

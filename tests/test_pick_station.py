@@ -123,6 +123,7 @@ def _recompute(path: Path, samples: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 def test_a_reinforce_model_file_gives_its_own_rollouts(tiny_model: Path) -> None:
     from whsim.pickstation import build_table, load_arm_policy
 
@@ -133,6 +134,7 @@ def test_a_reinforce_model_file_gives_its_own_rollouts(tiny_model: Path) -> None
     np.testing.assert_array_equal(table.actions, _recompute(tiny_model, 10))
 
 
+@pytest.mark.slow
 def test_the_learned_table_is_what_sets_the_times() -> None:
     from policies.base import make_dispatcher, make_navigator
     from whsim.engine import DayEngine, pick_station_stream
@@ -159,6 +161,7 @@ def test_the_learned_table_is_what_sets_the_times() -> None:
     np.testing.assert_array_equal(eng2.handling, np.ceil(np.array(expect)[picks2] * 0.5))
 
 
+@pytest.mark.slow
 def test_a_day_with_the_station_dwells_and_conserves_orders() -> None:
     from whsim.engine import simulate_day
     from whsim.pickstation import resolve_model
@@ -212,6 +215,7 @@ def test_bad_model_files_give_clear_errors(tmp_path: Path) -> None:
         build_table(tmp_path / "bad.pt", 3)
 
 
+@pytest.mark.slow
 def test_shipped_default_model_loads_and_reaches_goals() -> None:
     from whsim.pickstation import build_table, resolve_model
 

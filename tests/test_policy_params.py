@@ -111,6 +111,7 @@ def test_every_range_names_a_real_numeric_parameter() -> None:
                 assert (lo is None or default >= lo) and (hi is None or default <= hi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args",
     [

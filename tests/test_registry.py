@@ -97,6 +97,7 @@ def test_scenario_params_follow_a_dispatcher_that_accepts_them():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("kind", "spec"),
     [("dispatcher", "ddqn"), ("dispatcher", "ddqn-m1:model=MODEL"), ("navigator", "dqn")],

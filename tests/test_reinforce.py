@@ -168,6 +168,7 @@ def test_gradient_ascent_moves_log_prob_with_return(reward, sign):
     assert sign * (after - before) > 0
 
 
+@pytest.mark.slow
 def test_act_samples_and_reports_log_prob():
     agent = _linear_agent()
     obs = np.array([0.3, -0.7], np.float32)
@@ -205,6 +206,7 @@ def _short_run(seed: int, baseline="value"):
     return [h["mean_return"] for h in history], [p.detach().clone() for p in agent.parameters()]
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_runs():
     returns_a, params_a = _short_run(7)
     returns_b, params_b = _short_run(7)
@@ -313,6 +315,7 @@ def _greedy_eval(agent: ReinforceAgent, env, episodes: int = 10) -> float:
     return float(np.mean(totals))
 
 
+@pytest.mark.slow
 def test_reinforce_learns_cartpole():
     """Greedy mean >= 195 over 10 fixed episodes of CartPole-v1 within 40 epochs x 10.
 

@@ -106,6 +106,7 @@ def _check_tree(tree: SumTree, values: np.ndarray) -> None:
     assert tree.max == values.max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("capacity", [1, 2, 7, 13, 64])
 def test_sum_tree_invariants_under_random_updates(capacity: int) -> None:
     rng = np.random.default_rng(capacity)

@@ -16,6 +16,8 @@ from replays import fleet_day, reference_states, seed_day
 
 from whsim.replay import record_day, render_html
 
+pytestmark = pytest.mark.slow
+
 DAYS = {
     # name: (scenario, steps to compare)
     "seed-replica": (lambda: seed_day(10_800), (0, 1, 2, 333, 4_000, 5_400, 7_777, 10_799, 10_800)),

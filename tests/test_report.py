@@ -210,6 +210,7 @@ def test_atomic_writes_replace_content_and_leave_no_temp_files(tmp_path: Path) -
 
 
 # --------------------------------------------------------------- write_run
+@pytest.mark.slow
 def test_write_run_files_and_refusal(tmp_path: Path, two_days: RunResult) -> None:
     out = tmp_path / "run"
     assert (
@@ -247,6 +248,7 @@ def test_write_run_files_and_refusal(tmp_path: Path, two_days: RunResult) -> Non
     write_run(two_days, empty, plots=False)  # an empty folder is not in the way
 
 
+@pytest.mark.slow
 def test_incomplete_run_is_marked(tmp_path: Path) -> None:
     run = fake_run([fake_day(1, [3, 4], [1, 1]), fake_day(2, [5, 6], [2, 1])], complete=False)
     out = write_run(run, tmp_path / "r", plots=False)
@@ -280,6 +282,7 @@ def test_html_escapes_user_strings(tmp_path: Path) -> None:
     assert "\\<script>" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_figures_are_files_and_inline(tmp_path: Path, two_days: RunResult) -> None:
     layout = two_days.scenario.build_layout()
     for png in (
@@ -323,6 +326,7 @@ def test_run_folder_name() -> None:
     assert run_folder_name("") == "run"
 
 
+@pytest.mark.slow
 def test_write_compare(tmp_path: Path) -> None:
     a = fake_run(
         [fake_day(d, [10, 10], f) for d, f in ((1, [10, 0]), (2, [6, 6]), (3, [14, 0]))],

@@ -24,6 +24,8 @@ from whsim.report.compare import write_compare
 from whsim.report.render import write_run
 from whsim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow
+
 WIDTH = 1280
 
 #: Right edges of the page's table boxes and tables, and the page's own width.

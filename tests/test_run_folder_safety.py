@@ -135,6 +135,7 @@ def test_unwritable_out_fails_at_once(tmp_path: Path) -> None:
         check_folder_target(Path("/proc/whsim-report"))
 
 
+@pytest.mark.slow
 def test_cli_path_errors_exit_2_before_simulating(tmp_path: Path) -> None:
     (tmp_path / "file").write_text("x")
     started = time.monotonic()
@@ -144,6 +145,7 @@ def test_cli_path_errors_exit_2_before_simulating(tmp_path: Path) -> None:
     assert time.monotonic() - started < 60  # 50 full days would take minutes
 
 
+@pytest.mark.slow
 def test_cli_scenario_name_cannot_escape(tmp_path: Path) -> None:
     work = tmp_path / "a" / "b" / "c"
     work.mkdir(parents=True)
@@ -254,6 +256,7 @@ def test_lock_is_exclusive_reentrant_and_taken_over(tmp_path: Path) -> None:
     assert not lock_path(target).exists()
 
 
+@pytest.mark.slow
 def test_compare_refuses_a_held_folder(tmp_path: Path) -> None:
     holder = subprocess.Popen(
         [sys.executable, "-c", HOLD, str(tmp_path / "cmp")], stdout=subprocess.PIPE, text=True
@@ -269,6 +272,7 @@ def test_compare_refuses_a_held_folder(tmp_path: Path) -> None:
     assert not (tmp_path / "cmp").exists()
 
 
+@pytest.mark.slow
 @posix_only
 def test_two_runs_on_one_folder(tmp_path: Path) -> None:
     first = start("run", "seed-replica", "--horizon", "600", "--days", "500", "--out", "r",
@@ -293,6 +297,7 @@ def test_two_runs_on_one_folder(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------- kills
+@pytest.mark.slow
 @posix_only
 def test_kill_9_at_random_moments_leaves_a_consistent_folder(tmp_path: Path) -> None:
     """Each round replaces the folder the last killed round left (``--force``)."""
@@ -319,6 +324,7 @@ def test_kill_9_at_random_moments_leaves_a_consistent_folder(tmp_path: Path) -> 
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
 
+@pytest.mark.slow
 @posix_only
 def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path) -> None:
     proc = start("run", "seed-replica", "--horizon", "3000", "--days", "200", "--out", "r",
@@ -334,6 +340,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path) -> None:
     assert check_run_folder(tmp_path / "r") == []
 
 
+@pytest.mark.slow
 @posix_only
 def test_ctrl_c_before_the_first_day_says_nothing_was_written(tmp_path: Path) -> None:
     proc = start("run", "aisles", "--horizon", "30000", "--out", "r", cwd=tmp_path)
@@ -362,6 +369,7 @@ HARD_SOLVE = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 @posix_only
 def test_ctrl_c_stops_a_long_cp_sat_solve(tmp_path: Path) -> None:
     proc = subprocess.Popen(
@@ -384,6 +392,7 @@ def test_ctrl_c_stops_a_long_cp_sat_solve(tmp_path: Path) -> None:
     assert proc.returncode == -signal.SIGINT, err
 
 
+@pytest.mark.slow
 @posix_only
 def test_ctrl_c_stops_a_milp_run_at_once(tmp_path: Path) -> None:
     proc = start("run", "seed-replica", "--policy", "milp", "--horizon", "20000", "--days",
@@ -400,6 +409,7 @@ def test_ctrl_c_stops_a_milp_run_at_once(tmp_path: Path) -> None:
         assert check_run_folder(tmp_path / "m") == []
 
 
+@pytest.mark.slow
 @posix_only
 def test_sigterm_to_the_whole_group_of_a_compare(tmp_path: Path) -> None:
     """A service manager signals every process: the pool's workers leave it to the parent."""

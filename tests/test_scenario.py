@@ -513,6 +513,7 @@ def test_bad_override() -> None:
     assert problem.endswith("seed-replica.yaml: days (override): must be >= 1, got 0")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_round_trip(name: str) -> None:
     scenario = load_scenario(name)

@@ -89,6 +89,7 @@ def test_scenario_pickles_to_an_equal_scenario_with_its_layout(scenario) -> None
     np.testing.assert_array_equal(layout.coords, scenario.build_layout().coords)
 
 
+@pytest.mark.slow
 def test_serial_sweep_matches_simulate(scenario, serial_runs) -> None:
     for (policy, _), run in zip(PAIRS, serial_runs, strict=True):
         alone = simulate(scenario, policy)
@@ -96,6 +97,7 @@ def test_serial_sweep_matches_simulate(scenario, serial_runs) -> None:
         assert_same_runs([alone], [run])
 
 
+@pytest.mark.slow
 def test_process_pool_gives_the_serial_tables(scenario, serial_runs) -> None:
     seen: list[tuple[int, int]] = []
     runs = run_sweep(
@@ -105,6 +107,7 @@ def test_process_pool_gives_the_serial_tables(scenario, serial_runs) -> None:
     assert sorted(seen) == [(i, day) for i in range(len(PAIRS)) for day in range(1, DAYS + 1)]
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_serial_tables(scenario, serial_runs, cluster) -> None:
     runs = run_sweep(scenario, PAIRS, scheduler=cluster.scheduler_address)
     assert_same_runs(serial_runs, runs)
@@ -169,6 +172,7 @@ def _interrupt_after(n: int):
     return on_result
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("executor", ["serial", "process", "dask"])
 def test_ctrl_c_keeps_finished_days(scenario, serial_runs, executor, request) -> None:
     kwargs: dict = {"executor": executor, "jobs": 2}
@@ -207,6 +211,7 @@ def whsim_main(monkeypatch, tmp_path: Path):
     return run
 
 
+@pytest.mark.slow
 def test_cli_dask_writes_the_serial_tables(tmp_path: Path, whsim_main) -> None:
     pytest.importorskip("distributed")
     base = ["compare", "seed-replica", "--policies", "asnas,asnas-swap"]
@@ -235,6 +240,7 @@ def test_cli_dask_writes_the_serial_tables(tmp_path: Path, whsim_main) -> None:
             assert dask_file.read_bytes() == serial_file.read_bytes(), f"{policy}/{name}"
 
 
+@pytest.mark.slow
 def test_cli_scheduler_needs_dask(tmp_path: Path, whsim_main, capsys) -> None:
     code = whsim_main(
         "compare", "seed-replica", "--executor", "serial", "--scheduler", "tcp://127.0.0.1:8786"
@@ -340,6 +346,7 @@ MACHINE_FILES = {"timings.csv", "run.json", "report.md", "report.html"}
 MACHINE_FILES |= {"compare.md", "compare.html"}
 
 
+@pytest.mark.slow
 def test_cli_process_pool_writes_the_serial_files(tmp_path: Path, whsim_main, capsys) -> None:
     base = ["compare", "seed-replica", "--policies", "asnas,asnas-swap,random"]
     base += ["--days", "2", "--horizon", "600"]

@@ -64,6 +64,7 @@ def test_sparse_stores_only_visited_states() -> None:
         table.values(3)[0] = 1.0  # rows handed out are read-only
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("double", [None, "target", "two-table"])
 def test_dense_and_sparse_identical_on_same_stream(double: str | None) -> None:
     n_states, n_actions = 12, 4
@@ -244,6 +245,7 @@ def _corridor_episode(learner: QLearner, n: int, max_steps: int, explore: bool) 
     return max_steps
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", ["dense", "sparse"])
 @pytest.mark.parametrize("double", [None, "target", "two-table"])
 def test_learns_shortest_path_on_corridor(storage: str, double: str | None) -> None:

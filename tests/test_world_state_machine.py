@@ -26,6 +26,8 @@ from policies.navigation.shortest_path import ShortestPath
 from whsim.layout import Action, Layout
 from whsim.world import NO_ORDER, OrderStatus, World
 
+pytestmark = pytest.mark.slow
+
 N_ACTIONS = len(Action)
 
 
