@@ -489,3 +489,18 @@ def test_compare_links_each_report_and_a_replay_where_there_is_one(
     # The Folder column only repeated the policy: the page leaves it to the CSV.
     assert "<th>Folder</th>" not in page
     assert "Folder" in (out / "compare_totals.csv").read_text().splitlines()[0]
+
+
+def test_compare_charts_are_standalone_svg_files(tmp_path: Path, two_days: RunResult) -> None:
+    runs = [two_days, fake_run(two_days.days, label="a<b")]
+    out = write_compare(runs, tmp_path / "c")
+    svg = "{http://www.w3.org/2000/svg}"
+    for name in ("compare_orders.svg", "compare_paired_orders.svg", "compare_paired_distance.svg"):
+        root = ElementTree.fromstring((out / name).read_text())  # well-formed, labels escaped
+        assert root.tag == f"{svg}svg"
+        assert f"]({name})" in (out / "compare.md").read_text()
+    # One dot per policy in the totals chart, one per other policy in each paired chart.
+    totals = ElementTree.fromstring((out / "compare_orders.svg").read_text())
+    assert len(totals.findall(f".//{svg}circle")) == 2
+    paired = ElementTree.fromstring((out / "compare_paired_orders.svg").read_text())
+    assert [t.text for t in paired.iter(f"{svg}text") if t.text == "a<b"] == ["a<b"]
