@@ -504,3 +504,18 @@ def test_compare_charts_are_standalone_svg_files(tmp_path: Path, two_days: RunRe
     assert len(totals.findall(f".//{svg}circle")) == 2
     paired = ElementTree.fromstring((out / "compare_paired_orders.svg").read_text())
     assert [t.text for t in paired.iter(f"{svg}text") if t.text == "a<b"] == ["a<b"]
+
+
+def test_order_log_cache_lets_go_of_finished_runs(two_days: RunResult) -> None:
+    import gc
+
+    from whsim.report import staging
+    from whsim.report.render import orders_log_csv
+
+    run = fake_run([fake_day(7, [1, 2], [1, 1])])
+    orders_log_csv(run)
+    key = id(run.days[0])
+    assert key in staging._DAY_CSV
+    del run
+    gc.collect()
+    assert key not in staging._DAY_CSV  # the cache holds days weakly

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import weakref
 from collections import OrderedDict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -74,7 +75,8 @@ def stage_write_csv(path: Path, df: pd.DataFrame, **to_csv_kwargs: Any) -> None:
 
 
 _DAY_CSV: OrderedDict[int, tuple[Any, str, tuple[str, ...]]] = OrderedDict()
-_DAY_CSV_MAX = 128
+"""``id(day) -> (weak reference to the day, its CSV rows, its column types)``."""
+_DAY_CSV_MAX = 64
 
 
 def orders_log_csv(run: RunResult) -> str:
@@ -82,7 +84,8 @@ def orders_log_csv(run: RunResult) -> str:
 
     ``whsim run`` rewrites the folder after every day, and the order log is
     its largest table: a finished day's rows never change, so each day is
-    turned into CSV text once (cached by the day object, a bounded LRU) and
+    turned into CSV text once (cached by the day object, a bounded LRU that
+    holds the days only weakly: a day's entry goes when the day does) and
     the file is the header plus the days' chunks. When the days' column
     types differ (then ``concat`` would convert a column and change its
     text), the whole log is written by pandas as before.
@@ -94,11 +97,12 @@ def orders_log_csv(run: RunResult) -> str:
     chunks, kinds = [], set()
     for day in run.days:
         hit = _DAY_CSV.get(id(day))
-        if hit is None or hit[0] is not day:
+        if hit is None or hit[0]() is not day:
             frame = day.orders
             text = frame.to_csv(index=False, header=False, lineterminator="\n")
-            hit = (day, text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
+            hit = (weakref.ref(day), text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
             _DAY_CSV[id(day)] = hit
+            weakref.finalize(day, _forget, id(day), hit[0])
             while len(_DAY_CSV) > _DAY_CSV_MAX:
                 _DAY_CSV.popitem(last=False)
         _DAY_CSV.move_to_end(id(day))
@@ -108,6 +112,13 @@ def orders_log_csv(run: RunResult) -> str:
         return run.orders_log().to_csv(index=False, lineterminator="\n")
     header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
     return header + "".join(chunks)
+
+
+def _forget(key: int, ref: Any) -> None:
+    """Drop a collected day's entry (unless its id was already reused by a newer one)."""
+    hit = _DAY_CSV.get(key)
+    if hit is not None and hit[0] is ref:
+        del _DAY_CSV[key]
 
 
 def carry_replay(run: RunResult, previous: Path | None, out_dir: Path) -> bool:
