@@ -375,8 +375,11 @@ def test_write_compare(tmp_path: Path) -> None:
 
 def test_compare_of_one_policy(tmp_path: Path, two_days: RunResult) -> None:
     out = write_compare([two_days], tmp_path / "one", plots=False)
-    assert not (out / "compare_orders.png").exists()
+    assert not list(out.glob("compare_*.svg"))  # no charts without plots
     assert "nothing to compare" in (out / "compare.md").read_text()
+    # With plots, one policy gets its totals chart and no paired chart.
+    out = write_compare([two_days], tmp_path / "one", plots=True, force=True)
+    assert sorted(p.name for p in out.glob("compare_*.svg")) == ["compare_orders.svg"]
 
 
 # ---------------------------------------------------------------- terminal
