@@ -194,7 +194,11 @@ class FloorMaps:
 
 
 def _mean(arrays: Sequence[np.ndarray]) -> np.ndarray:
-    return np.mean(np.stack([np.asarray(a, dtype=float) for a in arrays]), axis=0)
+    """Element-wise mean of the days' arrays (summed in place: no stack of all days)."""
+    total = np.array(arrays[0], dtype=float)
+    for a in arrays[1:]:
+        total += a
+    return total / len(arrays)
 
 
 def floor_maps(run: RunResult, layout: Layout) -> FloorMaps | None:
@@ -313,8 +317,13 @@ TOOLTIP_JS = """
 
 
 def _grid_json(grid: np.ndarray) -> list[float | None]:
+    """The grid's cells row by row, two decimals, None for blocked cells (JSON null)."""
     flat = grid.ravel()
-    return [None if not np.isfinite(v) else round(float(v), 2) for v in flat.tolist()]
+    finite = np.isfinite(flat)
+    out: list[float | None] = np.round(np.where(finite, flat, 0.0), 2).tolist()
+    for i in np.flatnonzero(~finite).tolist():
+        out[i] = None
+    return out
 
 
 def heatmaps_html(maps: FloorMaps, data_uri) -> str:

@@ -53,7 +53,11 @@ def _table_cells(
     formats = formats or {}
     header = [str(c) for c in df.columns]
     body = []
-    for row in df.itertuples(index=False, name=None):
+    # Columns to lists, then rows by zip: itertuples falls back to one slow
+    # indexing call per row past 254 columns (the seed tables of 500 robots).
+    columns = [df.iloc[:, i].tolist() for i in range(df.shape[1])]
+    rows = zip(*columns, strict=True) if columns else ([] for _ in range(len(df)))
+    for row in rows:
         cells = []
         for col, v in zip(df.columns, row, strict=True):
             numeric = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(
