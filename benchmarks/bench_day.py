@@ -16,8 +16,8 @@ Prints (does not assert), all measured in this one run:
 * optionally (``--scale``) fleet robot-steps per second with 2, 20 and 200
   robots on the Moving AI map ``warehouse-10-20-10-2-1``.
 
-Timings on a shared machine are noisy: each figure is the best of
-``--repeat`` runs.
+Timings on a shared machine are noisy: the floor is measured again beside
+each timed run, and each figure is the best multiple of ``--repeat`` runs.
 
 Run: ``python benchmarks/bench_day.py [--days N] [--repeat R] [--scale]``.
 """
@@ -92,28 +92,37 @@ def cli_seconds(name: str, days: int, out: Path) -> float:
     return time.perf_counter() - start
 
 
-def per_day(name: str, days: int, repeat: int, fl: float) -> None:
-    """Print one scenario's simulate, report and CLI seconds per day."""
-    sims, reports1, reportsn, cli1, clin = [], [], [], [], []
+def per_day(name: str, days: int, repeat: int) -> None:
+    """Print one scenario's simulate, report and CLI seconds per day.
+
+    The floor is measured again just before each timed run, and each run's
+    multiple is taken against that floor: on a shared machine the load drifts
+    between runs more than the figures differ. The best multiple is kept.
+    """
+    sims, reports, clis = [], [], []
     ticks = 0
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeat):
+            fl = floor()
             _, rep1, ticks = simulate_and_report(name, 1, Path(tmp) / f"a{r}")
             simn, repn, _ = simulate_and_report(name, days, Path(tmp) / f"b{r}")
-            sims.append(float(np.mean(simn[1:])))  # days 2..N, as the CLI figure
-            reports1.append(rep1)
-            reportsn.append(repn)
-            cli1.append(cli_seconds(name, 1, Path(tmp) / f"c{r}"))
-            clin.append(cli_seconds(name, days, Path(tmp) / f"d{r}"))
-    sim_s = min(sims)
-    report_s = (min(reportsn) - min(reports1)) / (days - 1)
-    cli_s = (min(clin) - min(cli1)) / (days - 1)
+            sim = float(np.mean(simn[1:]))  # days 2..N, as the CLI figure
+            rep = (repn - rep1) / (days - 1)
+            sims.append((sim / fl, sim, fl))
+            reports.append((rep / fl, rep, fl))
+            fl = floor()
+            one = cli_seconds(name, 1, Path(tmp) / f"c{r}")
+            many = cli_seconds(name, days, Path(tmp) / f"d{r}")
+            cli = (many - one) / (days - 1)
+            clis.append((cli / fl, cli, fl, one, many))
     print(f"{name} ({ticks} of {HORIZON} ticks computed on day 1), per day of days 2..{days}:")
-    print(f"  simulate       {sim_s:7.3f} s/day  ({sim_s / fl:5.1f}x floor)")
-    print(f"  report         {report_s:7.3f} s/day  ({report_s / fl:5.1f}x floor)")
+    for label, rows in (("simulate", sims), ("report", reports)):
+        x, sec, fl = min(rows)
+        print(f"  {label:<14} {sec:7.3f} s/day  ({x:5.1f}x the floor of {fl:.3f} s beside it)")
+    x, sec, fl, one, many = min(clis)
     print(
-        f"  CLI total      {cli_s:7.3f} s/day  ({cli_s / fl:5.1f}x floor; "
-        f"({days}-day run {min(clin):.2f} s - 1-day run {min(cli1):.2f} s) / {days - 1})"
+        f"  CLI total      {sec:7.3f} s/day  ({x:5.1f}x the floor of {fl:.3f} s beside it; "
+        f"({days}-day run {many:.2f} s - 1-day run {one:.2f} s) / {days - 1})"
     )
 
 
@@ -167,9 +176,9 @@ def main() -> None:
     # Warm up: imports, numba cache loads, layouts; not part of any figure.
     simulate_day(load_scenario("seed-replica", horizon=2_000), 1)
     fl = min(floor() for _ in range(max(3, args.repeat)))
-    print(f"floor: two bare SimPy processes ticking {HORIZON:,} steps: {fl:.3f} s")
+    print(f"floor: two bare SimPy processes ticking {HORIZON:,} steps: {fl:.3f} s (best of 3)")
     for name in args.scenario or SCENARIOS:
-        per_day(name, args.days, args.repeat, fl)
+        per_day(name, args.days, args.repeat)
     if args.scale:
         for robots in (2, 20, 200):
             fleet_scale(robots, args.steps)
