@@ -115,10 +115,10 @@ def train(
     target = out_dir or default_train_dir(scenario, method)
     if (target / "model.pt").exists() and not (resume or force):
         raise WhsimError(f"{target} holds a model; pass --resume to continue or --force")
-    eval_horizon = _eval_horizon(scenario, steps, eval_days, eval_horizon)
+    eval_horizon, plan = _eval_horizon(scenario, steps, eval_days, eval_horizon)
     if method == "assign":
         _train_assign_cli(
-            scenario, steps, target, seed, resume, eval_days, eval_horizon, eval_every
+            scenario, steps, target, seed, resume, eval_days, eval_horizon, eval_every, plan
         )
         return
     s = TrainSettings(
@@ -142,6 +142,7 @@ def train(
             lines = _TrainLines(f"train ddqn-{method}", "return", eval_every)
 
             def progress(t: int, total: int, sps: float, ret: float) -> None:
+                plan()
                 shown = "-" if math.isnan(ret) else f"{ret:.2f}"
                 bar.update(task, completed=t, sps=sps, ret=shown)
                 lines(t, total, sps, shown)
@@ -179,21 +180,37 @@ def train(
         out.print(f"Report: {target / 'report.md'}; model: {target / 'model.pt'}", markup=False)
 
 
-def _eval_horizon(scenario: str, steps: int, eval_days: int, given: int | None) -> int:
-    """``--eval-horizon``, or the default suited to ``--steps``; says which on stderr.
+class _SayOnce:
+    """Print a line on stderr at the first call (unless ``--quiet``/``--json``), then never.
 
-    The line is printed before training (unless ``--quiet``/``--json``), so
-    a piped run says what its evaluation will cost before it starts.
+    The evaluation plan is said when training starts, not before: a refused
+    ``--resume`` stays one error line.
+    """
+
+    def __init__(self, text: str) -> None:
+        self.text: str | None = None if OPTS.quiet or OPTS.json else text
+
+    def __call__(self) -> None:
+        if self.text is not None:
+            err.print(self.text, markup=False, highlight=False)
+            self.text = None
+
+
+def _eval_horizon(
+    scenario: str, steps: int, eval_days: int, given: int | None
+) -> tuple[int, _SayOnce]:
+    """``--eval-horizon``, or the default suited to ``--steps``, and the line that says so.
+
+    The line goes to stderr on the first progress report, so a piped run
+    says what its evaluation will cost as soon as it starts.
     """
     from whsim.scenario import load_scenario
 
     scn = load_scenario(scenario)
     horizon = int(given) if given is not None else default_eval_horizon(steps, scn.horizon)
-    if not (OPTS.quiet or OPTS.json):
-        plan = eval_plan(eval_days, horizon, scn.horizon, float(scn.step_seconds))
-        how = "" if given is not None else " for this budget; --eval-horizon N to change"
-        err.print(f"{plan}{how if eval_days else ''}", markup=False, highlight=False)
-    return horizon
+    plan = eval_plan(eval_days, horizon, scn.horizon, float(scn.step_seconds))
+    how = "" if given is not None else " for this budget; --eval-horizon N to change"
+    return horizon, _SayOnce(f"{plan}{how if eval_days else ''}")
 
 
 def _train_assign_cli(
@@ -205,6 +222,7 @@ def _train_assign_cli(
     eval_days: int,
     eval_horizon: int | None,
     eval_every: int = 0,
+    plan: _SayOnce | None = None,
 ) -> None:
     """``--method assign``: train the ``ddqn`` dispatcher (:mod:`policies.learning.assign`).
 
@@ -229,6 +247,8 @@ def _train_assign_cli(
             lines = _TrainLines("train ddqn (assign)", "lost", eval_every)
 
             def progress(t: int, total: int, sps: float, ret: float) -> None:
+                if plan is not None:
+                    plan()
                 bar.update(task, completed=t, sps=sps, ret=f"{-ret:.0f}")
                 lines(t, total, sps, f"{-ret:.0f}")
 
