@@ -1,4 +1,4 @@
-"""Benchmark: super-agent training speed on ``whsim/Dispatch-v0`` (issue 5 target).
+"""Benchmark: super-agent training speed on ``whsim/Dispatch-v0`` (issues 5 and 14).
 
 Prints, in one run and on the same env (``seed-replica``, method ``m4``: the
 joint 25-action output, which Stable-Baselines3's DQN can also train):
@@ -8,7 +8,8 @@ joint 25-action output, which Stable-Baselines3's DQN can also train):
   256x256 MLP, batch 64, one gradient step every 4 env steps, Double DQN) and
   for Stable-Baselines3's DQN with the same network, batch, train frequency
   and target interval;
-* the implied wall time of 1M training steps (target: under 30 minutes).
+* the implied wall time of 1M training steps (issue 5: under 30 minutes;
+  issue 14: method m1 in 10 minutes, about 1,700 steps/s with learning).
 
 The learning rates are measured after ``learning_starts`` (so they include
 gradient steps). Figures, not assertions.
