@@ -9,6 +9,13 @@ from whsim.cli.common import ProgressLines
 from whsim.cli.train import _TrainLines
 
 
+@pytest.fixture(autouse=True)
+def plain_flags(monkeypatch) -> None:
+    """No --quiet or --json: an in-process CLI test before this one may have set them."""
+    monkeypatch.setattr(common.OPTS, "quiet", False)
+    monkeypatch.setattr(common.OPTS, "json", False)
+
+
 @pytest.fixture
 def clock(monkeypatch) -> list[float]:
     """A settable ``time.monotonic`` for the throttle."""

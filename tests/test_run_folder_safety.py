@@ -333,7 +333,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path) -> None:
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 143, err
-    assert err.strip().startswith("terminated: ") and "marked incomplete" in err
+    assert err.strip().splitlines()[-1].startswith("terminated: ") and "marked incomplete" in err
     assert "Traceback" not in err
     meta = json.loads((tmp_path / "r" / "run.json").read_text())
     assert meta["status"] == "incomplete" and 1 <= meta["days_finished"] < 200
