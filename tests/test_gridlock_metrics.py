@@ -160,8 +160,8 @@ def test_banner_names_the_frozen_robots_and_cells(tmp_path: Path) -> None:
     # The congestion heatmap is drawn, linked and embedded.
     assert (out / "congestion.png").read_bytes().startswith(b"\x89PNG")
     assert "](congestion.png)" in md
-    # cumulative orders, the day summary, congestion, per robot
-    assert page.count('src="data:image/png;base64,') == 4
+    # the floor heatmaps (arrivals, visits, congestion) and the per-robot panels
+    assert page.count('src="data:image/png;base64,') == 5
 
     buf = io.StringIO()
     print_run(run, Console(file=buf, width=120))

@@ -38,8 +38,8 @@ def test_run_writes_the_run_folder(tmp_path: Path) -> None:
         "run.json",
         "report.md",
         "report.html",
-        "cumulative_orders.png",
-        "day_1_summary.png",
+        "cumulative_orders.svg",
+        "heatmap_arrivals.png",
     ):
         assert (out / name).is_file(), name
     lines = (out / "orders.csv").read_text().splitlines()
