@@ -174,6 +174,21 @@ def double_dqn_targets(
     return rewards.unsqueeze(1) + gamma * not_done.unsqueeze(1) * q_next
 
 
+def _adam(params: Any, lr: float) -> torch.optim.Optimizer:
+    """Adam with the fused CPU kernel where this torch has one.
+
+    One fused kernel updates every parameter at once: on this project's small
+    networks it takes a third of the time of the per-tensor update (measured
+    by ``benchmarks/bench_train.py``), and a gradient step is most of a
+    training step. Same algorithm and state either way.
+    """
+    params = list(params)  # read twice when the fused kernel is refused
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError, ValueError):  # an older torch: no fused CPU Adam
+        return torch.optim.Adam(params, lr=lr)
+
+
 class SuperAgent:
     """Epsilon-greedy Double DQN over branching (split) or joint Q outputs.
 
@@ -213,7 +228,7 @@ class SuperAgent:
         self.target = BranchingQNetwork(self.obs_shape, self.heads, cfg.hidden, body)
         self.target.load_state_dict(self.online.state_dict())
         self.target.requires_grad_(False)
-        self.optimizer = torch.optim.Adam(self.online.parameters(), lr=cfg.lr)
+        self.optimizer = _adam(self.online.parameters(), cfg.lr)
         explore_seq, replay_seq = np.random.SeedSequence(cfg.seed).spawn(2)
         self._explore_rng = np.random.default_rng(explore_seq)
         self.buffer = ReplayBuffer(
@@ -236,10 +251,9 @@ class SuperAgent:
         """
         if self.body != "mlp":
             return None
-        layers = [m for m in self.online.body if isinstance(m, nn.Linear)] + [self.online.out]
         return [
             (m.weight.detach().numpy().T.astype(np.float64), m.bias.detach().numpy().copy())
-            for m in layers
+            for m in self._linear_layers()
         ]
 
     def greedy_numpy(self, obs: np.ndarray, weights: Any) -> np.ndarray:
@@ -262,8 +276,32 @@ class SuperAgent:
             return [q[0].numpy() for q in self.online.split(self.online(x))]
 
     def greedy(self, obs: np.ndarray) -> np.ndarray:
-        """Per-head argmax (ties to the lowest index), shape ``(heads,)``."""
-        return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
+        """Per-head argmax (ties to the lowest index), shape ``(heads,)``.
+
+        The MLP body runs in numpy on live views of the online weights: one
+        observation is a few matrix-vector products, which cost less in numpy
+        than the overhead of a torch forward pass (training acts every step).
+        The views share memory with the parameters, which the optimizer and
+        ``load_state_dict`` update in place, so they always hold the current
+        weights.
+        """
+        if self.body != "mlp":
+            return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
+        z = np.asarray(obs, dtype=np.float32).reshape(-1)
+        layers = self._linear_layers()
+        for k, layer in enumerate(layers):
+            z = layer.weight.detach().numpy() @ z + layer.bias.detach().numpy()
+            if k < len(layers) - 1:
+                np.maximum(z, 0.0, out=z)
+        out, start = [], 0
+        for h in self.heads:
+            out.append(int(np.argmax(z[start : start + h])))
+            start += h
+        return np.array(out, dtype=np.int64)
+
+    def _linear_layers(self) -> list[nn.Linear]:
+        """The online MLP's linear layers in order (body, then the heads' output)."""
+        return [m for m in self.online.body if isinstance(m, nn.Linear)] + [self.online.out]
 
     def act(self, obs: np.ndarray, epsilon: float) -> np.ndarray:
         """Uniform random per-head actions with probability ``epsilon``, else greedy."""
