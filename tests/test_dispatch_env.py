@@ -413,3 +413,28 @@ def test_loaded_behaviour_table(tiny_trained) -> None:
     assert int(table["delivered"].sum()) == int(run.days[0].fulfilled.sum())
     assert (result.out / "behaviour.csv").is_file()
     assert "Where loaded robots are" in (result.out / "report.md").read_text()
+
+
+def test_greedy_in_numpy_follows_the_trained_weights() -> None:
+    """The numpy greedy path reads live weight views: after gradient steps and a
+    target copy it still equals the torch network's argmax, and a pickled copy
+    keeps its own weights."""
+    import pickle
+
+    from policies.learning.dqn import DQNConfig as Config
+
+    config = Config(hidden=(32, 32), batch_size=8, learning_starts=8, train_freq=1, seed=3)
+    agent = SuperAgent((12,), [5, 5], config)
+    rng = np.random.default_rng(0)
+    observations = rng.random((20, 12), dtype=np.float32)
+    frozen = pickle.loads(pickle.dumps(agent))
+    before = [frozen.greedy(o).tolist() for o in observations]
+    for i in range(200):
+        o, n = rng.random(12, dtype=np.float32), rng.random(12, dtype=np.float32)
+        agent.observe(o, rng.integers(5, size=2), float(rng.normal()), n, False, i % 50 == 49)
+    assert agent.num_updates > 100
+    for o in observations:
+        torch_argmax = [int(np.argmax(q)) for q in agent.q_values(o)]
+        assert agent.greedy(o).tolist() == torch_argmax
+    assert [frozen.greedy(o).tolist() for o in observations] == before
+    assert [agent.greedy(o).tolist() for o in observations] != before

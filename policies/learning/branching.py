@@ -288,9 +288,9 @@ class SuperAgent:
         if self.body != "mlp":
             return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
         z = np.asarray(obs, dtype=np.float32).reshape(-1)
-        layers = self._linear_layers()
-        for k, layer in enumerate(layers):
-            z = layer.weight.detach().numpy() @ z + layer.bias.detach().numpy()
+        layers = self._weight_views()
+        for k, (w, b) in enumerate(layers):
+            z = w @ z + b
             if k < len(layers) - 1:
                 np.maximum(z, 0.0, out=z)
         out, start = [], 0
@@ -298,6 +298,29 @@ class SuperAgent:
             out.append(int(np.argmax(z[start : start + h])))
             start += h
         return np.array(out, dtype=np.int64)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The weight views are numpy views of this process's tensors: a copy of
+        # the agent takes its own (see _weight_views).
+        state = dict(self.__dict__)
+        state.pop("_views", None)
+        return state
+
+    def _weight_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """numpy views ``(W, b)`` of the online linear layers, kept between calls.
+
+        Taken again when the network object or its storage changes (a copy,
+        an unpickled agent); the optimizer and ``load_state_dict`` write in
+        place, so between those the views follow every update.
+        """
+        key = (id(self.online), self.online.out.weight.data_ptr())
+        cached = getattr(self, "_views", None)
+        if cached is None or cached[0] != key:
+            views = [
+                (m.weight.detach().numpy(), m.bias.detach().numpy()) for m in self._linear_layers()
+            ]
+            cached = self._views = (key, views)
+        return cached[1]
 
     def _linear_layers(self) -> list[nn.Linear]:
         """The online MLP's linear layers in order (body, then the heads' output)."""
