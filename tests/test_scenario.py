@@ -23,6 +23,8 @@ from whsim.scenario import (
 SHIPPED = [
     "aisles",
     "aisles-one-lane",
+    "breakdowns",
+    "charging",
     "default",
     "orders-from-csv",
     "pick-station",
@@ -245,7 +247,7 @@ def test_explicit_class_cells() -> None:
             "    .....\n    ..x..",
             [
                 "x.yaml:3: layout.grid: row 3, column 3: unknown character 'x'; "
-                "use '.' (free), '#' (shelf or wall) or 'E' (entrance)"
+                "use '.' (free), '#' (shelf or wall), 'E' (entrance) or 'C' (charger)"
             ],
             id="grid-character",
         ),
@@ -471,7 +473,8 @@ def test_policy_names_unchecked_without_registry(monkeypatch: pytest.MonkeyPatch
 def test_unknown_scenario_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     listing = (
-        "Shipped scenarios: aisles, aisles-one-lane, default, orders-from-csv, pick-station, "
+        "Shipped scenarios: aisles, aisles-one-lane, breakdowns, charging, default, "
+        "orders-from-csv, pick-station, "
         "seed-replica, "
         "seed-replica-congested, warehouse-10-20, warehouse-20-40; or give the path of a "
         "YAML file."

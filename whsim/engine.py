@@ -27,7 +27,10 @@ navigator, in that order. Arrivals are drawn before the day starts, from
 their own stream, so every policy sees the same orders on day k. With a
 ``pick_station``, each order's handling time is drawn before the day too, from
 child 5 of the day's seed (:func:`pick_station_stream`), so every policy sees
-the same handling times as well.
+the same handling times as well. Batteries, breakdowns, delays and handling
+times (:mod:`whsim.operations`) draw from children 6 to 9; a day that uses
+any of them runs the reference tick of every step (no idle skipping, no
+frozen-tick repetition), so their clocks run through quiet stretches too.
 """
 
 from __future__ import annotations
@@ -73,6 +76,7 @@ from whsim.metrics import (
     gridlock_window,
     hourly_fulfilled,
 )
+from whsim.operations import day_operations
 from whsim.world import OrderStatus, StepOutcome, World
 
 if TYPE_CHECKING:
@@ -129,6 +133,8 @@ class DayEngine:
         self.dispatcher = dispatcher
         self.navigator = navigator
         self.skip_idle = skip_idle and not getattr(dispatcher, "needs_every_tick", False)
+        # Operations features run on the clock (failures, charging): every tick is computed.
+        self.skip_idle = self.skip_idle and not scenario.operations
         self.observer = observer
         self.horizon = int(scenario.horizon)
         self.layout = layout = scenario.build_layout()
@@ -161,6 +167,7 @@ class DayEngine:
         else:
             human_cells = np.empty(0, dtype=np.int64)
 
+        self.operations = day_operations(scenario, layout, day, len(self.arrivals), len(start))
         self.world = World(
             layout,
             start,
@@ -169,6 +176,7 @@ class DayEngine:
             human_cells=human_cells,
             expected_orders=len(self.arrivals) + 16,
             station_cells=self.station_cells,
+            operations=self.operations,
         )
         context = PolicyContext(
             idle_return=self.idle_return,
@@ -222,7 +230,7 @@ class DayEngine:
         # Frozen ticks (see _repeat_frozen) need a dispatcher whose answer is
         # a function of the state and a navigator that says how long its own is.
         steady = getattr(self.navigator, "steady_ticks", None)
-        if not (chain and getattr(self.dispatcher, "pure", False)):
+        if not (chain and getattr(self.dispatcher, "pure", False)) or self.operations is not None:
             steady = None
         while self._next_tick < horizon:
             t = self._next_tick
@@ -285,6 +293,11 @@ class DayEngine:
         view = world.view
         world.now = float(t)
         start = _time.perf_counter()
+        if self.operations is not None:
+            world.begin_tick(t)
+            plan = getattr(self.dispatcher, "plan_charging", None)
+            if callable(plan):  # a dispatcher may send robots to charge itself
+                self.operations.request_charging(plan(view))
         world.assign(self.dispatcher.assign(view))
         moves = self.navigator.moves(view, world.goals(self.idle_return))
         self.decision_seconds += _time.perf_counter() - start
@@ -337,6 +350,11 @@ class DayEngine:
             extra["orders_dropped_past_horizon"] = int(self.arrivals.dropped)
         timing_extra: dict = {}
         traces: dict = {}
+        counters = {}
+        if self.operations is not None:
+            extra.update(self.operations.summary())
+            counters = self.operations.per_robot()
+            traces["availability"] = self.operations.availability_table()
         # A dispatcher may report figures of its own (see policies.base.Dispatcher).
         day_report = getattr(self.dispatcher, "day_report", None)
         if callable(day_report):
@@ -375,6 +393,10 @@ class DayEngine:
             frozen_robots=frozen + 1,
             frozen_cells=self.layout.coords[world.view.robot_cell[frozen]].reshape(-1, 2).copy(),
             hourly_fulfilled=hourly,
+            robot_counters=np.array(list(counters.values()), dtype=np.int64).reshape(
+                len(counters), len(self.start)
+            ),
+            robot_counter_names=np.array(list(counters), dtype="<U32"),
         )
 
     def order_log(self) -> pd.DataFrame:

@@ -204,7 +204,7 @@ class Layout:
                     f"row 1 has {width}; every row must have the same width"
                 )
             for c, ch in enumerate(line):
-                if ch == ".":
+                if ch in ".C":  # a charger ('C') is a free cell (see whsim.operations)
                     free[r, c] = True
                 elif ch == "E":
                     free[r, c] = True

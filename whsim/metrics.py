@@ -123,6 +123,11 @@ class DayResult:
             frozen robot stood at the end of the day.
         hourly_fulfilled: Orders fulfilled in each whole hour of the day
             (:func:`hourly_fulfilled`). Empty when the driver did not record it.
+        robot_counters: ``(len(robot_counter_names), robots)`` per-robot
+            counters of the operations features in use (:mod:`whsim.operations`),
+            appended to ``robots.csv``; empty without them.
+        robot_counter_names: The column name of each row of ``robot_counters``
+            (``charging_steps``, ``failures``, ...).
     """
 
     day: int
@@ -149,6 +154,8 @@ class DayResult:
     frozen_robots: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     frozen_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
     hourly_fulfilled: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    robot_counters: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
+    robot_counter_names: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype="<U32"))
 
     @property
     def robots(self) -> int:
@@ -289,6 +296,11 @@ class RunResult:
                         "idle_steps": int(d.idle_steps[i]),
                         "blocked_steps": int(d.blocked_steps[i]),
                         "stalls": int(d.stalls[i]),
+                        # Operations counters, only for the features a scenario uses.
+                        **{
+                            str(k): int(v[i])
+                            for k, v in zip(d.robot_counter_names, d.robot_counters, strict=True)
+                        },
                     }
                 )
         return pd.DataFrame(rows)

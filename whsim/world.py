@@ -32,12 +32,15 @@ order id; policies get a :class:`WorldView` of read-only arrays.
 from __future__ import annotations
 
 import enum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from whsim import world_kernel as _k
 from whsim.layout import Action, Cell, Layout
+
+if TYPE_CHECKING:
+    from whsim.operations import Operations
 
 __all__ = ["NO_ORDER", "OrderStatus", "StepOutcome", "World", "WorldView"]
 
@@ -102,6 +105,9 @@ class World:
             :mod:`whsim.world_kernel` (the default where numba is installed);
             False runs the numpy reference, which gives the same results
             (tested), a few times slower on small fleets.
+        operations: Batteries, breakdowns, delays and handling times
+            (:class:`whsim.operations.Operations`); None: none. Operations
+            features run the reference tick (``compiled`` is then False).
 
     The world does not keep time; the driver passes the time stamp of each
     event (``add_order(..., time)``, ``step(..., time)``).
@@ -118,6 +124,7 @@ class World:
         expected_orders: int = 1024,
         station_cells: np.ndarray | list[int] | None = None,
         compiled: bool | None = None,
+        operations: Operations | None = None,
     ) -> None:
         self.layout = layout
         n = layout.n_cells
@@ -144,6 +151,9 @@ class World:
 
         r = self.n_robots
         self.compiled = _k.COMPILED if compiled is None else bool(compiled) and _k.COMPILED
+        self._ops = operations
+        if operations is not None:
+            self.compiled = False  # the hooks live in the reference tick
         # The per-robot integer state is one block, each field a row view, so
         # the compiled tick takes it as one argument (see whsim.world_kernel).
         self._robots = block = np.zeros((_k.N_ROWS, r), dtype=np.int64)
@@ -218,6 +228,11 @@ class World:
         self._count = np.zeros(n, dtype=np.int64)  # the kernels' per-cell scratch, kept zero
         self._step_args: tuple | None = None  # see _kernel_args
         self._goals_args: tuple | None = None
+        self._all_available = np.ones(r, dtype=bool)
+        self._all_available.flags.writeable = False
+        self._no_charge = np.full(r, np.inf)
+        if operations is not None:
+            operations.bind(self)
         self._view = WorldView(self)
 
     # ---------------------------------------------------------------- views
@@ -306,7 +321,8 @@ class World:
                 on its way.
 
         Raises:
-            ValueError: An order is given to two robots or is not waiting.
+            ValueError: An order is given to two robots or is not waiting, or
+                to a robot that is unavailable (failed, empty, due to charge).
         """
         a = np.asarray(assignment, dtype=np.int64)
         if a.shape != (self.n_robots,):
@@ -326,6 +342,14 @@ class World:
                 raise ValueError(f"an order may have only one robot: {a.tolist()}")
             if np.any(self._order_status[given] != OrderStatus.WAITING):
                 raise ValueError(f"only waiting orders can be assigned: {given.tolist()}")
+            if self._ops is not None:
+                bad = np.flatnonzero((a != NO_ORDER) & ~self._ops.available)
+                if len(bad):
+                    raise ValueError(
+                        f"robots {(bad + 1).tolist()} are unavailable (failed, run empty or "
+                        "due to charge) and cannot take an order; the dispatcher must "
+                        "leave robots with view.available False out"
+                    )
         self._robot_order[:] = a
 
     # ----------------------------------------------------------------- goals
@@ -343,7 +367,10 @@ class World:
         never blocks a delivery.
         """
         if not self.compiled:
-            return self._goals_arrays(idle_return)
+            goal = self._goals_arrays(idle_return)
+            if self._ops is not None:
+                self._ops.goals(goal)
+            return goal
         goal = np.empty(self.n_robots, dtype=np.int64)
         args = self._goals_args
         if args is None:
@@ -411,8 +438,8 @@ class World:
         and (with ``idle_return``) every idle robot is parked or cannot park.
         The engine skips ahead while this is False.
         """
-        if self._n_waiting:
-            return True
+        if self._n_waiting or self._ops is not None:
+            return True  # operations: failures, charging and dwells run on the clock
         if self.compiled:
             if _k.busy(self._robots):
                 return True
@@ -481,6 +508,12 @@ class World:
             if np.count_nonzero(dwelling):
                 moves = np.where(dwelling, _STAY, moves)  # the arm is handling its order
                 self.dwell_steps += dwelling
+        ops = self._ops
+        if ops is not None:
+            # Stopped and dwelling robots stay; delayed moves fail (whsim.operations).
+            moves = ops.forced_moves(
+                moves, int(time) - 1, self._robot_load != NO_ORDER, self._robot_order
+            )
         cur = self._robot_cell
         asked = moves != _STAY
         final = self._resolve(cur, self.layout.neighbors[cur, moves])
@@ -498,6 +531,8 @@ class World:
             cur[:] = final
             self.distance += moved
             self.last_moved[moved] = int(time)
+        if ops is not None:
+            ops.after_moves(moved)
 
         load, order = self._robot_load, self._robot_order
         loaded = load != NO_ORDER
@@ -519,6 +554,8 @@ class World:
         # Drop-offs: a loaded robot on any entrance fulfils its order; at a pick
         # station only after dwelling its order's handling ticks there.
         dropped = loaded & self.layout.is_entrance[cur]
+        if ops is not None:
+            dropped = ops.gate_drops(dropped, load)  # the drop's handling comes first
         if self._has_station and np.count_nonzero(dropped):
             left = self._dwell_left
             left[dwelling] -= 1
@@ -549,6 +586,12 @@ class World:
                 load[picked] = oids
                 order[picked] = NO_ORDER
                 self.pickups += picked
+                if ops is not None:
+                    ops.on_pickups(picked, oids)
+        if ops is not None:
+            ops.end_tick()
+            self.frozen = False  # counters and clocks run on: never repeat such a tick
+            return StepOutcome(moved, blocked, picked, dropped, stalled)
         self.frozen = not (np.count_nonzero(moved) or np.count_nonzero(picked)) and not (
             np.count_nonzero(dropped)
         )
@@ -628,6 +671,22 @@ class World:
             self._human_at[t] = True
             self._human_cell[h] = t
 
+    # ------------------------------------------------------------ operations
+    @property
+    def operations(self) -> Operations | None:
+        """The day's batteries, breakdowns, delays and handling times, if any."""
+        return self._ops
+
+    def begin_tick(self, t: int) -> None:
+        """Operations due at the start of tick ``t`` (before the dispatcher decides).
+
+        Failures start, robots under the battery threshold become unavailable
+        (see :meth:`whsim.operations.Operations.begin_tick`). Nothing without
+        operations; a driver calls it before each tick's ``assign``.
+        """
+        if self._ops is not None:
+            self._ops.begin_tick(int(t))
+
     # ------------------------------------------------------------ bookkeeping
     def repeat_frozen(self, steps: int, blocked: np.ndarray) -> bool:
         """Account ``steps`` more ticks like the last one, in which no robot
@@ -644,7 +703,7 @@ class World:
             False, changing nothing, where a tick does more than that here
             (humans walk, pick-station dwells count down).
         """
-        if self._n_humans or self._has_station:
+        if self._n_humans or self._has_station or self._ops is not None:
             return False
         k = int(steps)
         b = np.asarray(blocked, dtype=bool)
@@ -720,6 +779,10 @@ class WorldView:
         cell_order: Per cell: the waiting order there, or ``NO_ORDER``.
         dwell_left: Per robot: ticks it still dwells at a pick station (it
             cannot move while this is > 0).
+        available: Per robot: it may take an order (False while failed, run
+            empty or due to charge, see :mod:`whsim.operations`; always True
+            without operations). A dispatcher must not assign the others.
+        charge: Per robot: battery charge (``inf`` without batteries).
         order_cell: Per order id: its cell.
         order_class: Per order id: its demand class index.
         order_arrival: Per order id: its arrival time in steps.
@@ -741,6 +804,9 @@ class WorldView:
         self.cell_capacity = _readonly(w._cell_capacity)
         self.cell_order = _readonly(w._cell_order)
         self.dwell_left = _readonly(w._dwell_left)
+        ops = w._ops
+        self.available = _readonly(ops.available) if ops is not None else w._all_available
+        self.charge = _readonly(ops.charge if ops is not None else w._no_charge)
         self._bind_orders()
 
     def _bind_orders(self) -> None:
@@ -754,6 +820,12 @@ class WorldView:
     def n_waiting(self) -> int:
         """Orders waiting for pickup."""
         return self._w._n_waiting
+
+    @property
+    def n_unavailable(self) -> int:
+        """Robots that may not take an order now (see ``available``)."""
+        ops = self._w._ops
+        return 0 if ops is None else int(np.count_nonzero(~ops.available))
 
     @property
     def now(self) -> float:

@@ -121,7 +121,7 @@ def assignment_costs(view: WorldView, orders: np.ndarray, chaining: bool) -> np.
 
     Empty robots pay their distance to the order. Loaded robots pay the trip
     through the nearest entrance with ``chaining``, and cannot take an order
-    without it.
+    without it. Unavailable robots (``view.available`` False) take none.
     """
     layout = view.layout
     cells = view.robot_cell
@@ -136,6 +136,8 @@ def assignment_costs(view: WorldView, orders: np.ndarray, chaining: bool) -> np.
             )
         else:
             cost[loaded] = UNREACHABLE
+    if view.n_unavailable:  # failed, run empty or due to charge (whsim.operations)
+        cost[~view.available] = UNREACHABLE
     return cost
 
 
@@ -985,6 +987,8 @@ class MatrixDispatcher(abc.ABC):
         # Without chaining a loaded robot's row is all UNREACHABLE: it takes
         # no order and no exchange, so it is left out of the matrix.
         robots = np.arange(view.n_robots) if self.chaining else np.flatnonzero(~loaded)
+        if view.n_unavailable:  # unavailable robots take no order (whsim.operations)
+            robots = robots[view.available[robots]]
         cells = view.robot_cell[robots]
         # The answer is a function of this state alone: the same state, the
         # same answer (the usual tick of a fleet that waits for orders).
@@ -1083,7 +1087,7 @@ class Asnas(MatrixDispatcher):
         fast = self._fast
         if fast is None or fast[0] is not view:
             fast = self._fast = (view, self._kernel_args(view))
-        if fast[1] is not None:
+        if fast[1] is not None and not view.n_unavailable:
             out = np.empty(view.n_robots, dtype=np.int64)
             # order_cell is read each tick: the world rebinds it as orders grow.
             if _kernels.asnas_exact(*fast[1], view.order_cell, self.chaining, self.swap,

@@ -494,7 +494,8 @@ class DDQNDispatcher:
         hot = (dist @ share.astype(np.float32)) / dmax  # expected distance to the next arrival
 
         loaded = view.robot_load != NO_ORDER
-        deciding = ~loaded | self.chaining
+        # Unavailable robots (failed, run empty, due to charge) decide nothing.
+        deciding = (~loaded | self.chaining) & view.available
         robots = np.flatnonzero(deciding)
         cells = view.robot_cell
         pos = np.where(loaded, view.layout.nearest_entrance[cells], cells)
@@ -569,7 +570,7 @@ class DDQNDispatcher:
 
     # ------------------------------------------------------------- decisions
     def _signature(self, view: WorldView) -> tuple:
-        return (view.n_orders, view.robot_load.tobytes())
+        return (view.n_orders, view.robot_load.tobytes(), view.available.tobytes())
 
     def assign(self, view: WorldView) -> np.ndarray:
         """Re-plan at a decision point; otherwise keep the standing decision."""

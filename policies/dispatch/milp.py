@@ -642,6 +642,7 @@ class MilpDispatcher:
         self._last_solve = -math.inf
         self._seen_orders = 0
         self._prev_load = np.full(n_robots, NO_ORDER, dtype=np.int64)
+        self._prev_available = np.ones(n_robots, dtype=bool)
         self._rows: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------- protocol
@@ -711,6 +712,10 @@ class MilpDispatcher:
         if np.any((self._prev_load != NO_ORDER) & (load == NO_ORDER)):
             self._dirty = True
         self._prev_load[:] = load
+        # A robot failing, running down or back to work: its orders are re-planned.
+        if not np.array_equal(view.available, self._prev_available):
+            self._dirty = True
+            self._prev_available[:] = view.available
 
     @staticmethod
     def _clean(view: WorldView, plan: Plan) -> Plan:
@@ -722,8 +727,9 @@ class MilpDispatcher:
     def _first_orders(self, view: WorldView) -> np.ndarray:
         out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
         loaded = view.robot_load != NO_ORDER
+        available = view.available
         for r, route in enumerate(self._plan):
-            if route and (self.chaining or not loaded[r]):
+            if route and (self.chaining or not loaded[r]) and available[r]:
                 out[r] = route[0]
         return out
 

@@ -34,7 +34,7 @@ class RandomDispatcher:
     def assign(self, view: WorldView) -> np.ndarray:
         """Keep current assignments; give free robots random unassigned orders."""
         out = np.array(view.robot_order, dtype=np.int64)
-        free = np.flatnonzero((out == NO_ORDER) & (view.robot_load == NO_ORDER))
+        free = np.flatnonzero((out == NO_ORDER) & (view.robot_load == NO_ORDER) & view.available)
         if len(free) == 0 or view.n_waiting == 0:
             return out
         pool = np.setdiff1d(view.waiting_orders(), out[out != NO_ORDER])

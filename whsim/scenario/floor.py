@@ -121,6 +121,7 @@ def _build_and_check(sc: Any) -> tuple[Layout | None, list[Problem]]:
         _crowd_problems(sc, layout)
         + _demand_problems(sc, layout)
         + _station_problems(sc, layout)
+        + _charger_problems(sc, layout)
         + _location_problems(sc, layout)
     )
     # Reachability needs valid start and demand cells, so it comes last.
@@ -224,6 +225,23 @@ def _station_problems(sc: Any, layout: Layout) -> list[Problem]:
                 f"is not an entrance; the entrances are {[list(e) for e in sorted(entrances)]}"
             )
             problems.append(_at(("pick_station", "entrances", i), message, list(cell)))
+    return problems
+
+
+def _charger_problems(sc: Any, layout: Layout) -> list[Problem]:
+    """Chargers on blocked squares or entrances, and batteries with no charger."""
+    coords = sc.layout.charger_coords()
+    problems: list[Problem] = []
+    if sc.layout.grid is None and coords:
+        problems = _cell_problems(layout.free, coords, ("layout", "chargers"), "charger")
+        entrances = {tuple(int(v) for v in layout.coords[e]) for e in layout.entrances}
+        for i, cell in enumerate(coords):
+            if cell in entrances:
+                problems.append(_at(("layout", "chargers", i), "is an entrance", list(cell)))
+    if sc.fleet.battery is not None and not coords:
+        where: Where = ("layout", "grid") if sc.layout.grid is not None else ("layout", "chargers")
+        message = "fleet.battery needs chargers: mark them 'C' in the grid or list layout.chargers"
+        problems.append(_at(where, message))
     return problems
 
 

@@ -173,10 +173,12 @@ class LayoutSpec(_Spec):
     """[row, col] of each entrance; required with 'map', not allowed with 'grid'."""
     locations: dict[str, Cell] | None = Field(default=None, max_length=MAX_LOCATIONS)
     """Named storage cells, NAME: [row, col]: an order file's 'location' column names them."""
+    chargers: list[Cell] | None = Field(default=None, max_length=MAX_ENTRANCES)
+    """[row, col] of each charger (one robot each) with 'map'; a grid marks them 'C'."""
 
     @model_serializer(mode="wrap")
     def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
-        return _drop_unset(self, handler, ("locations",))
+        return _drop_unset(self, handler, ("locations", "chargers"))
 
     @field_validator("grid")
     @classmethod
@@ -205,12 +207,12 @@ class LayoutSpec(_Spec):
                 {"n": MAX_ENTRANCES, "e": entrances},
             )
         for r, row in enumerate(rows, start=1):
-            bad = next((c for c, ch in enumerate(row, start=1) if ch not in ".#E"), None)
+            bad = next((c for c, ch in enumerate(row, start=1) if ch not in ".#EC"), None)
             if bad is not None:
                 raise PydanticCustomError(
                     "grid",
                     "row {r}, column {c}: unknown character {ch}; "
-                    "use '.' (free), '#' (shelf or wall) or 'E' (entrance)",
+                    "use '.' (free), '#' (shelf or wall), 'E' (entrance) or 'C' (charger)",
                     {"r": r, "c": bad, "ch": repr(row[bad - 1])},
                 )
             if len(row) != len(rows[0]):
@@ -238,6 +240,53 @@ class LayoutSpec(_Spec):
             raise _invalid([_at(("entrances",), message)])
         if self.map is not None and not self.entrances:
             raise _invalid([_at(("entrances",), "is required with 'map' (a [row, col] list)")])
+        if self.grid is not None and self.chargers is not None:
+            message = "not allowed with 'grid'; mark the chargers with 'C' in it"
+            raise _invalid([_at(("chargers",), message)])
+        return self
+
+    def charger_coords(self) -> list[tuple[int, int]]:
+        """``(row, col)`` of each charger: the grid's ``C`` squares or ``chargers``."""
+        if self.grid is None:
+            return [(int(r), int(c)) for r, c in self.chargers or []]
+        rows = self.grid.splitlines()
+        return [(r, c) for r, row in enumerate(rows) for c, ch in enumerate(row) if ch == "C"]
+
+
+class BatterySpec(_Spec):
+    """A robot battery (see :mod:`whsim.operations`); units are charge.
+
+    A robot draws ``per_step`` each step and ``per_move`` more for each move,
+    heads for a charger once its charge is below ``recharge_below`` x
+    ``capacity`` (after delivering what it carries) and works again once
+    charged above ``resume_above`` x ``capacity``. A robot that runs empty
+    stops where it stands until rescued ``rescue_steps`` later (its battery
+    swapped, full).
+    """
+
+    capacity: Float = Field(gt=0)
+    """Charge of a full battery."""
+    per_move: Float = Field(default=0.0, ge=0)
+    """Charge one move costs."""
+    per_step: Float = Field(default=0.0, ge=0)
+    """Charge every step costs (moving or not), except while charging."""
+    charge_per_step: Float = Field(gt=0)
+    """Charge a charger adds each step."""
+    recharge_below: Float = Field(default=0.2, gt=0, lt=1)
+    """Share of capacity under which a robot goes to charge."""
+    resume_above: Float = Field(default=0.9, gt=0, le=1)
+    """Share of capacity at which a charging robot returns to work."""
+    rescue_steps: Int = Field(default=600, ge=1, le=MAX_HORIZON)
+    """Steps a robot that ran empty stands before it is rescued."""
+    start: Literal["full", "spread"] = "spread"
+    """Charge at the start of a day: full, or drawn uniformly between
+    ``recharge_below`` and full for each robot (so the fleet does not charge at once)."""
+
+    @model_validator(mode="after")
+    def _thresholds(self) -> BatterySpec:
+        if self.resume_above <= self.recharge_below:
+            message = f"must be above recharge_below ({self.recharge_below:g})"
+            raise _invalid([_at(("resume_above",), message, self.resume_above)])
         return self
 
 
@@ -256,6 +305,12 @@ class FleetSpec(_Spec):
     """Robots one entrance holds at a time; null means no limit."""
     patience: Int = Field(default=10, ge=1, le=MAX_HORIZON)
     """Steps blocked in a row before a robot side-steps (and a stall is counted)."""
+    battery: BatterySpec | None = None
+    """Optional batteries (needs chargers in the layout); null: robots never run down."""
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_unset(self, handler, ("battery",))
 
     @field_validator("capacity", mode="before")
     @classmethod
@@ -424,6 +479,83 @@ class PickStationSpec(_Spec):
     """Goal draws the policy is rolled out on to build the handling-time table."""
 
 
+class FailuresSpec(_Spec):
+    """Robot breakdowns: exponential times between failures and to repair.
+
+    A failed robot stands where it is (blocking its cell), keeps what it
+    carries, and is unavailable to the dispatcher until repaired. Times are
+    drawn before the day from their own stream (every policy sees the same).
+    """
+
+    mtbf_steps: Float = Field(gt=0)
+    """Mean steps between failures of one robot (calendar time)."""
+    mttr_steps: Float = Field(gt=0)
+    """Mean steps a repair takes."""
+
+
+class DelaysSpec(_Spec):
+    """Execution delays: a move silently fails (as in the League of Robot Runners)."""
+
+    probability: Float = Field(ge=0, le=1)
+    """Chance that one robot's move fails in one step (it stays; not counted as blocked)."""
+
+
+class DwellDist(_Spec):
+    """A handling time drawn per order, in steps (rounded to whole steps, >= 0).
+
+    ``constant``: ``steps``; ``uniform``: an integer in ``[low, high]``;
+    ``lognormal``: mean ``mean`` steps, ``sigma`` the log-space spread.
+    """
+
+    dist: Literal["constant", "uniform", "lognormal"]
+    """The distribution."""
+    steps: Float | None = Field(default=None, ge=0)
+    """``constant``: the steps."""
+    low: Float | None = Field(default=None, ge=0)
+    """``uniform``: the fewest steps."""
+    high: Float | None = Field(default=None, ge=0)
+    """``uniform``: the most steps."""
+    mean: Float | None = Field(default=None, gt=0)
+    """``lognormal``: the mean steps."""
+    sigma: Float | None = Field(default=None, gt=0, le=10)
+    """``lognormal``: the standard deviation of the log."""
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_unset(self, handler, ("steps", "low", "high", "mean", "sigma"))
+
+    @model_validator(mode="after")
+    def _params(self) -> DwellDist:
+        need = {"constant": ("steps",), "uniform": ("low", "high"), "lognormal": ("mean", "sigma")}
+        wanted = need[self.dist]
+        problems = [_at((f,), f"is required with dist: {self.dist}") for f in wanted
+                    if getattr(self, f) is None]  # fmt: skip
+        for f in ("steps", "low", "high", "mean", "sigma"):
+            if f not in wanted and getattr(self, f) is not None:
+                problems.append(_at((f,), f"not allowed with dist: {self.dist}"))
+        if not problems and self.dist == "uniform" and self.high < self.low:  # type: ignore[operator]
+            problems.append(_at(("high",), f"must be >= low ({self.low:g})", self.high))
+        if problems:
+            raise _invalid(problems)
+        return self
+
+
+DwellSpec = Annotated[Int, Field(ge=0, le=MAX_HORIZON)] | DwellDist
+"""A handling time: whole steps, or a distribution."""
+
+
+class HandlingSpec(_Spec):
+    """Handling times: a robot dwells on the cell to pick an order up and to drop it off.
+
+    Composes with ``pick_station``: at a station the arm's time follows the drop-off's.
+    """
+
+    pick_steps: DwellSpec = 0
+    """Steps a robot stands on the order's cell after picking it up."""
+    drop_steps: DwellSpec = 0
+    """Steps a robot stands on the entrance before its order counts as fulfilled."""
+
+
 class Scenario(_Spec):
     """A complete, validated scenario.
 
@@ -467,6 +599,26 @@ class Scenario(_Spec):
     """Optional arm pick station at entrances (handling time per order); null: none."""
     gridlock_window: Int = Field(default=300, ge=1, le=MAX_HORIZON)
     """Steps a robot with work must stand still at the end of a day to count as frozen."""
+    failures: FailuresSpec | None = None
+    """Optional robot breakdowns; null: robots never fail."""
+    delays: DelaysSpec | None = None
+    """Optional move delays; null: every allowed move happens."""
+    handling: HandlingSpec | None = None
+    """Optional pick and drop handling times; null: picks and drops take no time."""
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        return _drop_unset(self, handler, ("failures", "delays", "handling"))
+
+    @property
+    def operations(self) -> bool:
+        """Whether the day uses an operations feature (batteries, failures, delays, handling)."""
+        return (
+            self.fleet.battery is not None
+            or self.failures is not None
+            or self.delays is not None
+            or self.handling is not None
+        )
 
     @model_validator(mode="after")
     def _within_budget(self) -> Scenario:
@@ -544,6 +696,11 @@ class Scenario(_Spec):
         """
         layout = layout if layout is not None else self.build_layout()
         eligible = ~layout.is_entrance
+        chargers = self.layout.charger_coords()
+        if chargers:  # a charger is a robot's parking place, never a shelf
+            h, w = layout.free.shape
+            ok = [(r, c) for r, c in chargers if 0 <= r < h and 0 <= c < w and layout.free[r, c]]
+            eligible[[layout.cell_at(r, c) for r, c in ok]] = False
         if self.demand.cells_from == "shelf-adjacent":
             blocked = np.pad(~layout.free, 1, constant_values=False)
             beside = blocked[:-2, 1:-1] | blocked[2:, 1:-1] | blocked[1:-1, :-2] | blocked[1:-1, 2:]
