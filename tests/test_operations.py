@@ -376,3 +376,16 @@ def test_chargers_listed_with_a_grid_are_refused() -> None:
     )
     with pytest.raises(ScenarioError, match="mark the chargers with 'C'"):
         parse_scenario(text)
+
+
+def test_report_draws_fleet_availability_only_with_operations() -> None:
+    from whsim.report.run_figures import draw_figures
+
+    sc = parse_scenario(STRESS.format(horizon=200))
+    run = simulate(sc)
+    figures = draw_figures(run, sc.build_layout())
+    svg = figures.charts["availability.svg"]
+    assert svg.startswith("<svg") and all(s in svg for s in ("working", "charging", "failed"))
+    assert "availability.svg" in [name for name, _, _ in figures.files]
+    plain = small(200, "aisles")
+    assert "availability.svg" not in draw_figures(simulate(plain), plain.build_layout()).charts

@@ -1,10 +1,11 @@
 """The figures of a run report: charts (SVG) and floor heatmaps (PNG), drawn once per write.
 
 :func:`draw_figures` returns a :class:`Figures`: the files written beside
-the report (``cumulative_orders.svg``, ``per_robot.svg`` and the fleet
-heatmaps), the SVG the HTML page inlines, and the heatmaps with their
-per-robot panels (:mod:`whsim.report.heatmaps`). Nothing here uses
-matplotlib: see :mod:`whsim.report.charts` for why.
+the report (``cumulative_orders.svg``, ``per_robot.svg``, with operations
+features ``availability.svg``, and the fleet heatmaps), the SVG the HTML
+page inlines, and the heatmaps with their per-robot panels
+(:mod:`whsim.report.heatmaps`). Nothing here uses matplotlib: see
+:mod:`whsim.report.charts` for why.
 """
 
 from __future__ import annotations
@@ -91,10 +92,39 @@ def draw_figures(run: RunResult, layout: Layout) -> Figures:
         ("cumulative_orders.svg", "Orders fulfilled over the day", cumulative.encode()),
         ("per_robot.svg", "Per robot, mean over days", per_robot_svg.encode()),
     ]
+    availability = _availability_chart(run)
+    if availability is not None:
+        charts["availability.svg"] = availability
+        files.append(("availability.svg", "Fleet availability over the day", availability.encode()))
     maps = floor_maps(run, layout)
     if maps is not None:
         files += [(f"{h.key}.png", h.title, h.png) for h in maps.fleet]
     return Figures(files, charts, maps)
+
+
+def _availability_chart(run: RunResult) -> str | None:
+    """Share of the fleet working, idle, charging, failed and handling, hour by hour.
+
+    From each day's ``availability`` trace (:mod:`whsim.operations`), the mean
+    over the days; None when the scenario uses no operations feature.
+    """
+    tables = [d.traces["availability"] for d in run.days if "availability" in d.traces]
+    if not tables:
+        return None
+    hours = min(len(t) for t in tables)
+    states = [c for c in tables[0].columns if c != "hour"]
+    counts = np.mean([t[states].to_numpy(dtype=float)[:hours] for t in tables], axis=0)
+    share = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1.0)
+    x = np.arange(hours + 1, dtype=float)
+    series = [
+        (name, x, np.concatenate([share[:, k], share[-1:, k]])) for k, name in enumerate(states)
+    ]
+    return _charts.step_chart(
+        series,
+        title=f"Fleet availability over the day, mean over {len(tables)} day(s): {run.label}",
+        xlabel="Hour of the day",
+        ylabel="Share of robot time",
+    )
 
 
 def _side_by_side(svgs: list[str]) -> str:
