@@ -389,3 +389,19 @@ def test_report_draws_fleet_availability_only_with_operations() -> None:
     assert "availability.svg" in [name for name, _, _ in figures.files]
     plain = small(200, "aisles")
     assert "availability.svg" not in draw_figures(simulate(plain), plain.build_layout()).charts
+
+
+def test_replay_shows_chargers_and_failed_robots() -> None:
+    from whsim.replay import FAILED, record_day, render_html
+
+    sc = parse_scenario(STRESS.format(horizon=300))
+    _, rec = record_day(sc, 1)
+    layout = sc.build_layout()
+    assert rec.meta["chargers"] == [layout.cell_at(0, 0), layout.cell_at(0, 11)]
+    assert rec.meta["operations"] is True
+    failed = [rec.state(s)["codes"].count(FAILED) for s in range(1, 301, 10)]
+    assert max(failed) > 0  # the failure schedule of this seed stops robots
+    assert "charger" in render_html(rec)
+    plain = small(100, "aisles")
+    _, rec_plain = record_day(plain, 1)
+    assert "chargers" not in rec_plain.meta and "operations" not in rec_plain.meta

@@ -68,14 +68,15 @@ __all__ = [
     "write_replay",
 ]
 
-IDLE, TO_ORDER, LOADED, BLOCKED = 0, 1, 2, 3
-"""Robot state codes: no work; assigned, empty; carrying; blocked in its last tick.
+IDLE, TO_ORDER, LOADED, BLOCKED, FAILED = 0, 1, 2, 3, 4
+"""Robot state codes: no work; assigned, empty; carrying; blocked in its last tick;
+broken down or run empty (:mod:`whsim.operations`; stands where it is).
 
 A blocked robot shows as blocked whatever it carries (congestion is what a
 viewer looks for); ``loads`` still says what it carries.
 """
 
-STATE_NAMES = ("idle", "to order", "loaded", "blocked")
+STATE_NAMES = ("idle", "to order", "loaded", "blocked", "failed")
 
 TEMPLATE = "report/assets/replay.html"
 """The page, inside the ``whsim`` package (package data)."""
@@ -96,6 +97,9 @@ def robot_codes(world: World) -> np.ndarray:
     codes = np.where(view.robot_order != NO_ORDER, TO_ORDER, IDLE)
     codes[view.robot_load != NO_ORDER] = LOADED
     codes[view.blocked_streak > 0] = BLOCKED
+    ops = world.operations
+    if ops is not None:
+        codes[(ops.fail_left > 0) | (ops.empty_left > 0)] = FAILED
     return codes.astype(np.int64)
 
 
@@ -350,6 +354,8 @@ def recording_of(engine: Any, recorder: Recorder, result: DayResult) -> DayRecor
     rows, cols = layout.shape
     grid = ["".join("." if f else "#" for f in line) for line in layout.free]
     stations = engine.station_cells if engine.station_cells is not None else []
+    ops = engine.world.operations
+    charger_cells = [int(c) for c in ops.chargers] if ops is not None else []
     meta = {
         "scenario": scenario.name,
         "description": scenario.description,
@@ -362,6 +368,9 @@ def recording_of(engine: Any, recorder: Recorder, result: DayResult) -> DayRecor
         "n_cells": int(layout.n_cells),
         "entrances": [int(c) for c in layout.entrances],
         "stations": [int(c) for c in stations],
+        # Only with chargers, so replays of other scenarios keep their data block.
+        **({"chargers": charger_cells} if charger_cells else {}),
+        **({"operations": True} if ops is not None else {}),  # robots may show as failed
         "classes": scenario.class_names(),
         "class_cells": [np.asarray(c, dtype=np.int64).tolist() for c in engine.class_cells],
         "robots": int(engine.world.n_robots),
