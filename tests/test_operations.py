@@ -405,3 +405,28 @@ def test_replay_shows_chargers_and_failed_robots() -> None:
     plain = small(100, "aisles")
     _, rec_plain = record_day(plain, 1)
     assert "chargers" not in rec_plain.meta and "operations" not in rec_plain.meta
+
+
+def test_a_dispatcher_may_plan_charging() -> None:
+    world, ops, _ = line_world(battery(per_step=0.0, per_move=0.0), 8.0)
+    world.begin_tick(0)
+    ops.request_charging(np.array([True]))  # 80%: under resume_above, so it goes
+    assert ops.due[0] and not world.view.available[0] and ops.charger_of[0] == 0
+    full, ops_full, _ = line_world(battery(), 10.0)
+    full.begin_tick(0)
+    ops_full.request_charging(np.array([True]))  # full enough: left alone
+    assert not ops_full.due[0] and full.view.available[0]
+
+    from policies.dispatch.asnas import AsnasSwap
+
+    class Planner(AsnasSwap):
+        def plan_charging(self, view) -> np.ndarray:
+            return view.charge < 0.95 * 30  # top up early
+
+    sc = parse_scenario(STRESS.format(horizon=150))
+    _, n_spec = resolve_policies(sc)
+    from policies.base import make_navigator
+
+    planned = DayEngine(sc, 1, Planner(), make_navigator(n_spec)).run()
+    plain = simulate(sc).days[0]
+    assert planned.summary()["charging_steps"] > plain.summary()["charging_steps"]
