@@ -415,7 +415,7 @@ def test_sigterm_to_the_whole_group_of_a_compare(tmp_path: Path) -> None:
     """A service manager signals every process: the pool's workers leave it to the parent."""
     proc = subprocess.Popen(
         [*WHSIM, "compare", "seed-replica", "--policies", "asnas,random", "--horizon", "1500",
-         "--days", "40", "--jobs", "2", "--out", "cmp"],
+         "--days", "400", "--jobs", "2", "--out", "cmp"],
         cwd=tmp_path,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -424,9 +424,18 @@ def test_sigterm_to_the_whole_group_of_a_compare(tmp_path: Path) -> None:
         start_new_session=True,
     )  # fmt: skip
     wait_for(lock_path(tmp_path / "cmp"), proc)
-    time.sleep(8)  # the workers start and finish some days
+    # Signal once the workers have finished some days (stderr is a pipe, so
+    # the compare prints a line per finished task): a fixed sleep raced the
+    # sweep's end once the tick got fast.
+    seen = []
+    for line in proc.stderr:  # type: ignore[union-attr]
+        seen.append(line)
+        if "[4/800]" in line:
+            break
+    assert proc.poll() is None, "".join(seen)
     os.killpg(proc.pid, signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    _, rest = proc.communicate(timeout=60)
+    err = "".join(seen) + rest
     assert proc.returncode == 143, err
     assert "terminated" in err and "Traceback" not in err
     if "marked incomplete" in err:
