@@ -258,7 +258,10 @@ class SuperAgent:
 
     def greedy_numpy(self, obs: np.ndarray, weights: Any) -> np.ndarray:
         """:meth:`greedy` computed with :meth:`numpy_policy`'s matrices."""
-        z = np.asarray(obs, dtype=np.float64).reshape(-1)
+        return self._greedy_mlp(np.asarray(obs, dtype=np.float64).reshape(-1), weights)
+
+    def _greedy_mlp(self, z: np.ndarray, weights: Any) -> np.ndarray:
+        """Per-head argmax of the MLP ``weights`` (``(W.T, b)`` pairs) at input ``z``."""
         for k, (w, b) in enumerate(weights):
             z = z @ w + b
             if k < len(weights) - 1:
@@ -287,17 +290,7 @@ class SuperAgent:
         """
         if self.body != "mlp":
             return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
-        z = np.asarray(obs, dtype=np.float32).reshape(-1)
-        layers = self._weight_views()
-        for k, (w, b) in enumerate(layers):
-            z = w @ z + b
-            if k < len(layers) - 1:
-                np.maximum(z, 0.0, out=z)
-        out, start = [], 0
-        for h in self.heads:
-            out.append(int(np.argmax(z[start : start + h])))
-            start += h
-        return np.array(out, dtype=np.int64)
+        return self._greedy_mlp(np.asarray(obs, dtype=np.float32).reshape(-1), self._weight_views())
 
     def __getstate__(self) -> dict[str, Any]:
         # The weight views are numpy views of this process's tensors: a copy of
@@ -307,7 +300,7 @@ class SuperAgent:
         return state
 
     def _weight_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """numpy views ``(W, b)`` of the online linear layers, kept between calls.
+        """numpy views ``(W.T, b)`` of the online linear layers, kept between calls.
 
         Taken again when the network object or its storage changes (a copy,
         an unpickled agent); the optimizer and ``load_state_dict`` write in
@@ -317,7 +310,8 @@ class SuperAgent:
         cached = getattr(self, "_views", None)
         if cached is None or cached[0] != key:
             views = [
-                (m.weight.detach().numpy(), m.bias.detach().numpy()) for m in self._linear_layers()
+                (m.weight.detach().numpy().T, m.bias.detach().numpy())
+                for m in self._linear_layers()
             ]
             cached = self._views = (key, views)
         return cached[1]
