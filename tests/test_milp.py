@@ -214,7 +214,8 @@ def test_same_seed_days_replay_exactly(latency):
     b = run_day(f"milp:latency={latency}")
     assert_same_day(a, b)
     assert a.extra["solves"] > 10
-    assert a.extra["solver"] == "CP-SAT" and a.extra["solver_version"]
+    assert a.extra["solver"] == "exact" and a.extra["solver_version"]
+    assert a.extra["solves_exact"] == a.extra["solves"] and a.extra["solves_cp_sat"] == 0
     assert set(a.traces["latency_trace"]["status"]) == {"OPTIMAL"}
 
 
@@ -262,7 +263,8 @@ def test_a_measured_trace_replays_exactly(tmp_path, monkeypatch):
     save_trace(rec, tmp_path / "latency_trace.csv")
     monkeypatch.setattr(milp, "_clock", lambda: 0.0)
     replay = run_day(f"milp:latency=trace:{tmp_path}")
-    rec.extra.update({k: rec.timing_extra[k] for k in ("solves", "orders_per_solve")})
+    counts = ("solver", "solves", "orders_per_solve", "solves_exact", "solves_cp_sat")
+    rec.extra.update({k: rec.timing_extra[k] for k in counts})
     assert_same_day(rec, replay)
 
 

@@ -118,14 +118,19 @@ import pandas as pd
 from ortools.sat.python import cp_model
 
 from policies.base import PolicyContext
+from policies.dispatch import milp_kernels as _kernels
 from policies.dispatch.asnas import assignment_costs
 from whsim.errors import ModelFileError, PolicyParamError
 from whsim.layout import UNREACHABLE
 from whsim.world import NO_ORDER, WorldView
 
 __all__ = [
+    "EXACT",
+    "EXACT_MAX_ORDERS",
+    "EXACT_MAX_WORK",
     "NEIGHBOURS",
     "SOLVER",
+    "SOLVERS",
     "SOLVE_DEADLINE",
     "TRACE_COLUMNS",
     "Instance",
@@ -134,12 +139,26 @@ __all__ = [
     "brute_force",
     "build_instance",
     "candidate_orders",
+    "exact_fits",
     "route_figures",
+    "solve_exact",
     "solve_instance",
 ]
 
 SOLVER = "CP-SAT"
-"""The solver's name, as reported in the summary (``solver``)."""
+"""CP-SAT's name, as reported in the summary and the trace (``solver``)."""
+
+EXACT = "exact"
+"""The exact enumeration solver's name (:mod:`policies.dispatch.milp_kernels`)."""
+
+SOLVERS = ("auto", "cp-sat", "exact")
+"""Values of the ``solver`` parameter (see the module docstring)."""
+
+EXACT_MAX_ORDERS = 16
+"""The gate: the exact solver takes models of at most this many orders ..."""
+
+EXACT_MAX_WORK = 1 << 24
+"""... and of at most this :func:`~policies.dispatch.milp_kernels.exact_work` (some 30 ms)."""
 
 SOLVE_DEADLINE = 120.0
 """Wall-clock seconds a solve may take when ``time_limit`` is 0 (see the module docstring)."""
@@ -157,8 +176,12 @@ TRACE_COLUMNS = [
     "objective",
     "planned_on_time",
     "planned_travel",
+    "solver",
 ]
-"""Columns of the ``latency_trace`` (the run folder's file adds ``day`` first)."""
+"""Columns of the ``latency_trace`` (the run folder's file adds ``day`` first).
+
+``solver`` (:data:`EXACT` or :data:`SOLVER`) is new in the trace; replaying a
+trace reads ``time`` and ``latency_steps`` only, so older traces replay too."""
 
 _clock = time.perf_counter  # the wall clock of ``latency=measured`` (tests replace it)
 
@@ -212,6 +235,7 @@ class Solution:
         travel: Planned travel in steps.
         status: The solver's status name (``OPTIMAL``, ``FEASIBLE``, ...).
         objective: The solver's objective value (``W1 * on_time + W2 * busy - travel``).
+        solver: Which solver ran (:data:`EXACT` or :data:`SOLVER`).
     """
 
     routes: list[list[int]]
@@ -220,6 +244,7 @@ class Solution:
     travel: int
     status: str
     objective: float
+    solver: str = SOLVER
 
 
 def candidate_orders(cost: np.ndarray, ret: np.ndarray, k: int) -> np.ndarray:
@@ -287,6 +312,59 @@ def _nearest(row: np.ndarray, limit: int) -> list[int]:
     return sorted(keep.tolist())
 
 
+def exact_fits(n_robots: int, n: int, k: int, neighbours: int = NEIGHBOURS) -> bool:
+    """The size gate: whether ``solver=auto`` solves such a model exactly.
+
+    At most :data:`EXACT_MAX_ORDERS` orders, no more than ``neighbours`` (so
+    CP-SAT's graph would be complete: the same model), and
+    :func:`~policies.dispatch.milp_kernels.exact_work` at most
+    :data:`EXACT_MAX_WORK`.
+    """
+    return (
+        n <= EXACT_MAX_ORDERS
+        and n <= neighbours
+        and _kernels.exact_work(n_robots, n, k) <= EXACT_MAX_WORK
+    )
+
+
+def solve_exact(inst: Instance) -> Solution:
+    """Solve one instance by enumeration (:mod:`policies.dispatch.milp_kernels`).
+
+    The complete graph (every arc below ``UNREACHABLE``), an optimal plan
+    always (status ``OPTIMAL``), the lexicographically smallest list of
+    routes among the optimal ones, and CP-SAT's objective value.
+
+    Raises:
+        ValueError: More than :data:`EXACT_MAX_ORDERS` orders (its tables
+            grow as ``2^n``).
+    """
+    n_robots, n = inst.n_robots, inst.n_orders
+    if n == 0:
+        return Solution([[] for _ in range(n_robots)], 0, 0, 0, "EMPTY", 0.0, EXACT)
+    if n > EXACT_MAX_ORDERS:
+        raise ValueError(
+            f"the exact solver takes at most {EXACT_MAX_ORDERS} orders, not {n}; use CP-SAT"
+        )
+    k = max(int(inst.k), 1)
+    out = np.empty((n_robots, min(k, n)), dtype=np.int64)
+    value = _kernels.exact_routes(
+        _int64(inst.first_time),
+        _int64(inst.first_travel),
+        _int64(inst.succ),
+        _int64(inst.ret),
+        k,
+        int(inst.horizon),
+        out,
+    )
+    routes = [[c for c in row if c >= 0] for row in out.tolist()]
+    on_time, busy, travel = route_figures(inst, routes)
+    return Solution(routes, on_time, busy, travel, "OPTIMAL", float(value), EXACT)
+
+
+def _int64(a: np.ndarray) -> np.ndarray:
+    return a if a.dtype == np.int64 and a.flags.c_contiguous else np.ascontiguousarray(a, np.int64)
+
+
 def solve_instance(
     inst: Instance,
     *,
@@ -295,17 +373,38 @@ def solve_instance(
     threads: int = 1,
     seed: int = 0,
     neighbours: int = NEIGHBOURS,
+    solver: str = "auto",
 ) -> Solution:
-    """Solve one instance with CP-SAT (see the module docstring for the model).
+    """Solve one instance (see the module docstring for the model and the solvers).
 
     Args:
         inst: The data.
-        time_limit: Wall-clock seconds for the search; 0 = none.
-        work_limit: Deterministic work units for the search; 0 = none.
+        time_limit: Wall-clock seconds for the search; 0 = none (CP-SAT).
+        work_limit: Deterministic work units for the search; 0 = none (CP-SAT).
         threads: CP-SAT workers (1 = deterministic search).
         seed: CP-SAT's ``random_seed``.
-        neighbours: Arcs kept per robot and per order.
+        neighbours: Arcs kept per robot and per order (CP-SAT).
+        solver: ``"auto"`` (exact within :func:`exact_fits`, else CP-SAT),
+            ``"cp-sat"`` or ``"exact"`` (:func:`solve_exact` whatever the size).
     """
+    if solver == "exact" or (
+        solver == "auto" and exact_fits(inst.n_robots, inst.n_orders, inst.k, neighbours)
+    ):
+        return solve_exact(inst)
+    if solver not in SOLVERS:
+        raise ValueError(f"solver={solver!r}: use one of {', '.join(SOLVERS)}")
+    return _solve_cp_sat(inst, time_limit, work_limit, threads, seed, neighbours)
+
+
+def _solve_cp_sat(
+    inst: Instance,
+    time_limit: float,
+    work_limit: float,
+    threads: int,
+    seed: int,
+    neighbours: int,
+) -> Solution:
+    """Solve one instance with CP-SAT (the model of the module docstring)."""
     n_robots, n = inst.n_robots, inst.n_orders
     if n == 0:
         return Solution([[] for _ in range(n_robots)], 0, 0, 0, "EMPTY", 0.0)
@@ -578,9 +677,14 @@ class MilpDispatcher:
         latency: ``"0"``, a number of steps (``"5"``), ``"measured"`` or
             ``"trace:PATH"`` (replay a saved ``latency_trace.csv``).
         chaining: Give a loaded robot its next order before its drop-off.
+        solver: ``"auto"`` (the exact solver on models within the size gate,
+            :func:`exact_fits`; CP-SAT above it), ``"cp-sat"`` (every solve,
+            as before the exact solver) or ``"exact"`` (every solve; refused
+            for fleets whose models may pass :data:`EXACT_MAX_ORDERS`).
 
     Raises:
-        PolicyParamError: A parameter out of range or a bad ``latency``.
+        PolicyParamError: A parameter out of range, a bad ``latency`` or
+            ``solver`` (``solver=exact`` on too large a fleet: at ``reset``).
         ModelFileError: ``trace:PATH`` cannot be read.
 
     Invariants: the assignment returned names only waiting orders, each at
@@ -602,6 +706,7 @@ class MilpDispatcher:
         seed: int = 0,
         latency: str = "0",
         chaining: bool = False,
+        solver: str = "auto",
     ) -> None:
         for key, value, low in (
             ("epoch", epoch, 0),
@@ -618,6 +723,13 @@ class MilpDispatcher:
                 raise PolicyParamError(
                     f"policy 'milp': {key}={value!r} must be >= 0 (0 = no limit)"
                 )
+        solver = str(solver).strip().lower()
+        if solver not in SOLVERS:
+            raise PolicyParamError(
+                f"policy 'milp': solver={solver!r} is not valid; use auto (exact below the "
+                "size gate, CP-SAT above), cp-sat or exact"
+            )
+        self.solver = solver
         self.epoch = int(epoch)
         self.k = int(k)
         self.horizon = int(horizon)
@@ -641,17 +753,30 @@ class MilpDispatcher:
         self._dirty = True
         self._last_solve = -math.inf
         self._seen_orders = 0
-        self._prev_load = np.full(n_robots, NO_ORDER, dtype=np.int64)
-        self._prev_available = np.ones(n_robots, dtype=bool)
+        # Python lists: the per-tick checks compare two-element lists, not arrays.
+        self._prev_load: list[int] = [NO_ORDER] * n_robots
+        self._prev_available: list[bool] = [True] * n_robots
         self._rows: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------- protocol
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
-        """Start a day: an empty plan, an empty trace (``rng`` is unused: CP-SAT has ``seed``)."""
+        """Start a day: an empty plan, an empty trace (``rng`` is unused: CP-SAT has ``seed``).
+
+        Raises:
+            PolicyParamError: ``solver=exact`` and this fleet's models may
+                have more than :data:`EXACT_MAX_ORDERS` orders.
+        """
+        most = 2 * self.k * view.n_robots
+        if self.solver == "exact" and most > EXACT_MAX_ORDERS:
+            raise PolicyParamError(
+                f"policy 'milp': solver=exact takes models of at most {EXACT_MAX_ORDERS} "
+                f"orders, and this fleet's reach 2 * k * robots = {most}; use solver=auto "
+                "(exact below the size gate, CP-SAT above) or a smaller k"
+            )
         self._step_seconds = float(getattr(context, "step_seconds", 1.0))
         self._day = int(context.day)
         self._reset_state(view.n_robots)
-        self._prev_load = np.array(view.robot_load, dtype=np.int64)
+        self._prev_load = view.robot_load.tolist()
         if self._trace_all is not None:
             df = self._trace_all
             if "day" in df.columns:
@@ -662,32 +787,45 @@ class MilpDispatcher:
     def assign(self, view: WorldView) -> np.ndarray:
         """Each robot's first planned order (or -1); solve when an epoch is due."""
         now = float(view.now)
-        self._note_events(view)
+        load = view.robot_load.tolist()
+        picked = load != self._prev_load  # a pickup changes a load, and only it ends a wait
+        self._note_events(view, load)
         if self._pending is not None and now >= self._pending.effective:
             self._plan = self._pending.plan
             self._pending = None
-        waiting = view.waiting_orders()
-        self._plan = self._clean(view, self._plan)
+            picked = True  # computed some ticks ago: orders may have been picked up since
+        if picked:
+            self._plan = self._clean(view, self._plan)
         due = self._dirty or (self.epoch > 0 and now >= self._last_solve + self.epoch)
         if self._pending is None and due:
-            if len(waiting) == 0:
+            if view.n_waiting == 0:
                 self._dirty = False  # nothing to plan; the next arrival is an event
             else:
-                self._solve(view, now, waiting)
-        return self._first_orders(view)
+                self._solve(view, now, view.waiting_orders())
+        return self._first_orders(load)
 
     def day_report(self) -> dict[str, Any]:
-        """Solver, solve counts (summary) and solve times (timing); the latency trace."""
+        """Solvers run, solve counts (summary) and solve times (timing); the latency trace.
+
+        ``solver`` names the solvers that ran (``exact``, ``CP-SAT``,
+        ``exact+CP-SAT``, ``none``), ``solves_exact`` and ``solves_cp_sat``
+        count their solves; with ``latency=measured`` they go to the timing
+        figures with the other counts (the solves made depend on the machine).
+        """
         trace = pd.DataFrame(self._rows, columns=TRACE_COLUMNS)
         solves = len(trace)
+        used = trace["solver"].tolist()
+        n_exact = used.count(EXACT)
+        n_cp_sat = used.count(SOLVER)
+        ran = [name for name, n in ((EXACT, n_exact), (SOLVER, n_cp_sat)) if n]
         counts = {
+            "solver": "+".join(ran) or "none",  # which ran: exact, CP-SAT or exact+CP-SAT
             "solves": solves,
             "orders_per_solve": float(trace["orders"].mean()) if solves else 0.0,
+            "solves_exact": n_exact,
+            "solves_cp_sat": n_cp_sat,
         }
-        summary: dict[str, Any] = {
-            "solver": SOLVER,
-            "solver_version": ortools.__version__,
-        }
+        summary: dict[str, Any] = {"solver_version": ortools.__version__}
         secs = trace["solve_seconds"].to_numpy(float)
         timing: dict[str, Any] = {
             "solve_seconds_mean": float(secs.mean()) if solves else 0.0,
@@ -699,23 +837,33 @@ class MilpDispatcher:
         return {"summary": summary, "timing": timing, "traces": {"latency_trace": trace}}
 
     # -------------------------------------------------------------- helpers
-    def _note_events(self, view: WorldView) -> None:
-        """Flag a solve for new waiting orders and for robots that dropped off."""
+    def _note_events(self, view: WorldView, load: list[int]) -> None:
+        """Flag a solve for new waiting orders and for robots that dropped off.
+
+        ``load``: ``view.robot_load`` as a list (the previous call's is kept).
+        """
         n = view.n_orders
-        if n > self._seen_orders:
-            new = np.arange(self._seen_orders, n)
+        seen = self._seen_orders
+        if n > seen:
             # A lost arrival changes nothing: only an order now waiting on its cell counts.
-            if np.any(view.cell_order[view.order_cell[new]] == new):
-                self._dirty = True
+            if not self._dirty:
+                cell_order, order_cell = view.cell_order, view.order_cell
+                if n - seen <= 4:
+                    self._dirty = any(int(cell_order[order_cell[o]]) == o for o in range(seen, n))
+                else:
+                    new = np.arange(seen, n)
+                    self._dirty = bool(np.any(cell_order[order_cell[new]] == new))
             self._seen_orders = n
-        load = view.robot_load
-        if np.any((self._prev_load != NO_ORDER) & (load == NO_ORDER)):
-            self._dirty = True
-        self._prev_load[:] = load
+        prev = self._prev_load
+        if load != prev:
+            if any(p != NO_ORDER and c == NO_ORDER for p, c in zip(prev, load, strict=True)):
+                self._dirty = True
+            self._prev_load = load
         # A robot failing, running down or back to work: its orders are re-planned.
-        if not np.array_equal(view.available, self._prev_available):
+        available = view.available.tolist()
+        if available != self._prev_available:
             self._dirty = True
-            self._prev_available[:] = view.available
+            self._prev_available = available
 
     @staticmethod
     def _clean(view: WorldView, plan: Plan) -> Plan:
@@ -724,14 +872,15 @@ class MilpDispatcher:
         order_cell = view.order_cell
         return [[o for o in route if cell_order[order_cell[o]] == o] for route in plan]
 
-    def _first_orders(self, view: WorldView) -> np.ndarray:
-        out = np.full(view.n_robots, NO_ORDER, dtype=np.int64)
-        loaded = view.robot_load != NO_ORDER
-        available = view.available
+    def _first_orders(self, load: list[int]) -> np.ndarray:
+        """Each robot's first planned order, or -1 (``load``: ``view.robot_load`` as a list)."""
+        out = [NO_ORDER] * len(load)
+        available = self._prev_available  # this tick's (see _note_events)
+        chaining = self.chaining
         for r, route in enumerate(self._plan):
-            if route and (self.chaining or not loaded[r]) and available[r]:
+            if route and (chaining or load[r] == NO_ORDER) and available[r]:
                 out[r] = route[0]
-        return out
+        return np.array(out, dtype=np.int64)
 
     def _latency_steps(self, now: float, seconds: float) -> int:
         if self._mode == "fixed":
@@ -763,6 +912,7 @@ class MilpDispatcher:
             work_limit=self.work_limit,
             threads=self.threads,
             seed=self.seed,
+            solver=self.solver,
         )
         plan = [[int(orders[j]) for j in route] for route in sol.routes]
         seconds = _clock() - start
@@ -778,6 +928,7 @@ class MilpDispatcher:
                 "objective": sol.objective,
                 "planned_on_time": sol.on_time,
                 "planned_travel": sol.travel,
+                "solver": sol.solver,
             }
         )
         self._dirty = False
