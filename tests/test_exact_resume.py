@@ -112,7 +112,19 @@ def _log_text(path: Path) -> str:
 
 
 def _load(path: Path) -> dict:
-    return torch.load(path, map_location="cpu", weights_only=True)
+    """A model or checkpoint file's dict; a super-agent checkpoint with its replay rows.
+
+    The super-agent keeps its replay buffer in chunk files beside
+    ``checkpoint.pt``; :meth:`~policies.learning.branching.SuperAgent.read`
+    joins them back, so the rows are compared as well as the file names.
+    """
+    from policies.learning.branching import FORMAT, SuperAgent
+
+    data = torch.load(path, map_location="cpu", weights_only=True)
+    if data.get("format") == FORMAT and "replay_chunks" in data.get("replay", {}):
+        data = SuperAgent.read(path)
+        assert len(data["replay"]["obs"]) == data["replay"]["size"]
+    return data
 
 
 def _assert_same_run(a: Path, b: Path, files: tuple[str, ...] = ()) -> None:

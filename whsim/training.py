@@ -88,6 +88,10 @@ class TrainResult:
 TRAINING_ROOT = Path("reports") / "training"
 """Where ``whsim train`` writes by default (relative to the working folder)."""
 
+REPLAY_FOLDER = "checkpoint.replay"
+"""Beside ``checkpoint.pt``: its replay buffer, as chunk files rewritten only where
+they changed (:class:`~policies.learning.replay.ReplayChunkFiles`)."""
+
 SHORT_EVAL_HORIZON = 3_600
 """Steps of an evaluation day for a small budget: one hour at the seed's 1 s per step."""
 
@@ -250,6 +254,7 @@ def train_superagent(
     """
     from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
     from policies.learning.logger import LOG_FIELDS, AppendLog, TrainLogger
+    from policies.learning.replay import ReplayChunkFiles
     from whsim.atomic import atomic_write_bytes
     from whsim.envs.dispatch import DispatchEnv
     from whsim.modelfile import write_sidecar
@@ -273,9 +278,12 @@ def train_superagent(
     episodes: list[dict[str, Any]] = []
     evals: list[dict[str, Any]] = []
     log_at: int | None = None
+    replay_files = ReplayChunkFiles(out / REPLAY_FOLDER)
     if s.resume:
         data = _read_superagent_checkpoint(ckpt_path, s, scn.name, heads, config)
         agent = SuperAgent.from_state(data, ckpt_path)
+        # The chunk files this checkpoint names hold the buffer as loaded.
+        replay_files.adopt(data["replay"].get("replay_chunks", {}), agent.buffer)
         extra = data["extra"]
         episodes = list(extra.get("episodes", []))
         evals = list(extra.get("evals", []))
@@ -320,7 +328,9 @@ def train_superagent(
             "env_rng": env.np_random.bit_generator.state,
             "log_bytes": csv_log.tell(),
         }
-        atomic_write_bytes(ckpt_path, agent.to_bytes(checkpoint=True, extra=extra))
+        data = agent.to_bytes(checkpoint=True, extra=extra, replay_files=replay_files)
+        atomic_write_bytes(ckpt_path, data)
+        replay_files.commit()
         saved_at = t
 
     def save_model() -> None:
@@ -354,7 +364,9 @@ def train_superagent(
             ep_return += float(reward)
             ep_len += 1
             t += 1
-            sps = (t - start_step) / max(time.perf_counter() - started, 1e-9)
+            # The clock is read only for a row or a progress call that shows it.
+            if t % s.log_every == 0 or terminated or truncated or t % 250 == 0 or t == s.steps:
+                sps = (t - start_step) / max(time.perf_counter() - started, 1e-9)
             if t % s.log_every == 0:
                 row = {
                     "step": t,
@@ -389,6 +401,8 @@ def train_superagent(
             if progress is not None and (t % 250 == 0 or t == s.steps):
                 progress(t, s.steps, sps, float(np.mean(recent)) if recent else math.nan)
     except KeyboardInterrupt as exc:
+        if t > start_step:
+            sps = (t - start_step) / max(time.perf_counter() - started, 1e-9)
         if between and saved_at != t:
             save_checkpoint()  # stopped between episodes: resumable right here
         save_model()

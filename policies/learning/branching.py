@@ -56,7 +56,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from policies.learning.dqn import DQNConfig, train_round
-from policies.learning.replay import Batch, ReplayBuffer
+from policies.learning.replay import Batch, ReplayBuffer, ReplayChunkFiles, read_replay_chunks
 from policies.learning.schedules import Linear
 from whsim.errors import ModelFileError
 from whsim.layout import Action
@@ -172,6 +172,78 @@ def double_dqn_targets(
         cols.append(qt.gather(1, a_star).squeeze(1))
     q_next = torch.stack(cols, dim=1)
     return rewards.unsqueeze(1) + gamma * not_done.unsqueeze(1) * q_next
+
+
+_MEAN = 1
+"""ATen's code for ``reduction="mean"`` (``torch.nn._reduction.get_enum("mean")``)."""
+
+
+def _mlp_forward(
+    layers: Sequence[nn.Linear], x: torch.Tensor, inputs: list[torch.Tensor] | None = None
+) -> torch.Tensor:
+    """``layers`` applied with ReLU between them (not after the last), as the MLP body does.
+
+    ``inputs`` (when given) receives each layer's input, for the backward pass.
+    """
+    last = len(layers) - 1
+    for k, layer in enumerate(layers):
+        if inputs is not None:
+            inputs.append(x)
+        x = F.linear(x, layer.weight, layer.bias)
+        if k < last:
+            x = torch.relu(x)
+    return x
+
+
+def _fused_adam_step(opt: torch.optim.Optimizer) -> None:
+    """``opt.step()`` for the fused Adam of :func:`_adam`, without the wrapper's bookkeeping.
+
+    ``Optimizer.step`` (hooks, grouping the tensors by device, the
+    per-call checks) costs more than the fused kernel itself on these small
+    networks. This runs what ``torch.optim.adam._fused_adam`` runs for one
+    CPU float32 group (count the step, one ``_fused_adam_`` call), bit for
+    bit; anything else (no state yet, another group layout or option, a
+    parameter without a gradient) goes through ``opt.step()``.
+    """
+    groups = opt.param_groups
+    group = groups[0]
+    params = group["params"]
+    state = opt.state
+    plain = (
+        len(groups) == 1
+        and isinstance(opt, torch.optim.Adam)
+        and group.get("fused")
+        and not group.get("amsgrad")
+        and not group.get("maximize")
+        and not group.get("decoupled_weight_decay", False)
+        and not group.get("capturable")
+        and not group.get("differentiable")
+        and isinstance(group["lr"], float)
+        and all(p.grad is not None and p in state for p in params)
+    )
+    if not plain:
+        opt.step()
+        return
+    steps = [state[p]["step"] for p in params]
+    torch._foreach_add_(steps, 1)
+    beta1, beta2 = group["betas"]
+    torch._fused_adam_(
+        params,
+        [p.grad for p in params],
+        [state[p]["exp_avg"] for p in params],
+        [state[p]["exp_avg_sq"] for p in params],
+        [],
+        steps,
+        amsgrad=False,
+        lr=group["lr"],
+        beta1=float(beta1),
+        beta2=float(beta2),
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=False,
+        grad_scale=None,
+        found_inf=None,
+    )
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Optimizer:
@@ -360,7 +432,17 @@ class SuperAgent:
             )
 
     def train_step(self, batch: Batch) -> float:
-        """One gradient step: mean over heads of the per-head TD losses."""
+        """One gradient step: mean over heads of the per-head TD losses.
+
+        The MLP body takes :meth:`_train_step_mlp` (the same arithmetic
+        without autograd); the CNN body takes :meth:`train_step_autograd`.
+        """
+        if self.body == "mlp":
+            return self._train_step_mlp(batch)
+        return self.train_step_autograd(batch)
+
+    def train_step_autograd(self, batch: Batch) -> float:
+        """:meth:`train_step` through autograd (any body; the MLP path's reference)."""
         cfg = self.config
         obs = torch.as_tensor(np.asarray(batch.obs, dtype=np.float32))
         actions = torch.as_tensor(np.asarray(batch.actions, dtype=np.int64))
@@ -379,6 +461,68 @@ class SuperAgent:
         self.last_loss = float(loss.item())
         self.last_mean_q = float(q.detach().mean().item())
         return self.last_loss
+
+    def _train_step_mlp(self, batch: Batch) -> float:
+        """:meth:`train_step_autograd` for the MLP body, with the backward pass written out.
+
+        A training step is mostly this gradient step, and on a 256x256 MLP
+        with batch 64 autograd's bookkeeping (graph nodes, module calls, the
+        per-head gather and stack) costs about a fifth of it. The same ATen
+        kernels run in the same order (``linear``, the loss's own backward,
+        ``mm`` for the weight and input gradients, ``threshold_backward`` for
+        ReLU), so the gradients, hence the weights, are bit-identical to
+        autograd's (``tests/test_superagent_fast_step.py``); clipping and the
+        optimizer step are unchanged.
+        """
+        cfg = self.config
+        layers = self._linear_layers()
+        target = [m for m in self.target.body if isinstance(m, nn.Linear)] + [self.target.out]
+        # The body's nn.Flatten, for an MLP over a shaped observation.
+        obs = torch.as_tensor(np.asarray(batch.obs, dtype=np.float32)).flatten(1)
+        next_obs = torch.as_tensor(np.asarray(batch.next_obs, dtype=np.float32)).flatten(1)
+        actions = torch.as_tensor(np.asarray(batch.actions, dtype=np.int64))
+        with torch.no_grad():
+            y = double_dqn_targets(
+                self.online.split(_mlp_forward(layers, next_obs)),
+                self.online.split(_mlp_forward(target, next_obs)),
+                torch.as_tensor(np.asarray(batch.rewards, dtype=np.float32)),
+                torch.as_tensor(np.asarray(batch.terminated)),
+                cfg.gamma,
+            )
+            inputs: list[torch.Tensor] = []  # each layer's input (post-ReLU activations)
+            q_all = _mlp_forward(layers, obs, inputs)
+            # The taken action's column in the concatenated output of all heads.
+            cols = actions + self._head_offsets()
+            q = q_all.gather(1, cols)
+            one = torch.ones((), dtype=q.dtype)
+            if cfg.loss == "huber":
+                loss = F.smooth_l1_loss(q, y)
+                grad_q = torch.ops.aten.smooth_l1_loss_backward(one, q, y, _MEAN, 1.0)
+            else:
+                loss = F.mse_loss(q, y)
+                grad_q = torch.ops.aten.mse_loss_backward(one, q, y, _MEAN)
+            grad = torch.zeros_like(q_all).scatter_(1, cols, grad_q)
+            for k in range(len(layers) - 1, -1, -1):
+                layer, x = layers[k], inputs[k]
+                layer.weight.grad = grad.t().mm(x)
+                layer.bias.grad = grad.sum(0)
+                if k:
+                    grad = torch.ops.aten.threshold_backward(grad.mm(layer.weight), x, 0)
+        if cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.max_grad_norm)
+        _fused_adam_step(self.optimizer)
+        self.num_updates += 1
+        self.last_loss = float(loss.item())
+        self.last_mean_q = float(q.mean().item())
+        return self.last_loss
+
+    def _head_offsets(self) -> torch.Tensor:
+        """Each head's first column in the concatenated Q output, shape ``(heads,)``."""
+        offsets = getattr(self, "_offsets", None)
+        if offsets is None:
+            starts = np.concatenate([[0], np.cumsum(self.heads)[:-1]]).astype(np.int64)
+            offsets = self._offsets = torch.from_numpy(starts)
+        return offsets
 
     def observe(
         self,
@@ -399,8 +543,20 @@ class SuperAgent:
         return loss
 
     # ------------------------------------------------------------ persistence
-    def state(self, checkpoint: bool = False, extra: Mapping[str, Any] | None = None) -> dict:
-        """The model-file dict (with ``checkpoint``, also what resuming needs)."""
+    def state(
+        self,
+        checkpoint: bool = False,
+        extra: Mapping[str, Any] | None = None,
+        replay_files: ReplayChunkFiles | None = None,
+    ) -> dict:
+        """The model-file dict (with ``checkpoint``, also what resuming needs).
+
+        With ``replay_files`` (a checkpoint beside its chunk folder), the
+        replay rows go to chunk files (only the changed ones are written) and
+        ``replay`` holds a reference to them instead (``replay_chunks``);
+        :meth:`read` joins them back. The caller commits ``replay_files``
+        once the checkpoint is written.
+        """
         data: dict[str, Any] = {
             "format": FORMAT,
             "version": FORMAT_VERSION,
@@ -426,18 +582,28 @@ class SuperAgent:
             data["torch_rng"] = torch.get_rng_state()
             data["last_loss"] = float(self.last_loss)
             data["last_mean_q"] = float(self.last_mean_q)
+            if replay_files is None:
+                rows = self.buffer.state()
+            else:
+                rows = self.buffer.state(rows=False)
+                rows["replay_chunks"] = replay_files.write(self.buffer)
             data["replay"] = {
                 k: torch.from_numpy(v) if isinstance(v, np.ndarray) else _plain(v)
-                for k, v in self.buffer.state().items()
+                for k, v in rows.items()
             }
         if extra:
             data["extra"] = _plain(dict(extra))
         return data
 
-    def to_bytes(self, checkpoint: bool = False, extra: Mapping[str, Any] | None = None) -> bytes:
+    def to_bytes(
+        self,
+        checkpoint: bool = False,
+        extra: Mapping[str, Any] | None = None,
+        replay_files: ReplayChunkFiles | None = None,
+    ) -> bytes:
         """:meth:`state` serialised with ``torch.save`` (for atomic writes)."""
         buf = io.BytesIO()
-        torch.save(self.state(checkpoint, extra), buf)
+        torch.save(self.state(checkpoint, extra, replay_files), buf)
         return buf.getvalue()
 
     def save(self, path: str | Path, checkpoint: bool = False) -> None:
@@ -474,6 +640,16 @@ class SuperAgent:
                 f"{p}: format version {data.get('version')!r} is not supported (this whsim "
                 f"reads version {FORMAT_VERSION}); retrain with `whsim train`"
             )
+        rep = data.get("replay")
+        if isinstance(rep, dict) and "replay_chunks" in rep:
+            ref = rep["replay_chunks"]
+            try:
+                rows = read_replay_chunks(p.parent / str(ref["folder"]), ref)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ModelFileError(
+                    f"{p}: its replay buffer cannot be read ({exc}); train again without --resume"
+                ) from exc
+            rep.update({k: torch.from_numpy(v) for k, v in rows.items()})
         return data
 
     @classmethod

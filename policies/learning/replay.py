@@ -24,7 +24,11 @@ buffer; the same generator state and the same calls give the same batches.
 
 from __future__ import annotations
 
+import hashlib
+import io
+import os
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import numpy as np
@@ -34,8 +38,10 @@ __all__ = [
     "Batch",
     "PrioritizedReplayBuffer",
     "ReplayBuffer",
+    "ReplayChunkFiles",
     "SumTree",
     "TerminalReplayBuffer",
+    "read_replay_chunks",
 ]
 
 Shape = tuple[int, ...]
@@ -116,6 +122,10 @@ class ReplayBuffer:
         self._truncated = np.zeros(n, dtype=np.bool_)
         self._pos = 0
         self._size = 0
+        # Adds and clears so far (this process): what ReplayChunkFiles reads to
+        # find the slots written since its last checkpoint.
+        self._adds = 0
+        self._clears = 0
 
     @property
     def capacity(self) -> int:
@@ -163,6 +173,7 @@ class ReplayBuffer:
         self._truncated[i] = bool(truncated)
         self._pos = (i + 1) % self._capacity
         self._size = min(self._size + 1, self._capacity)
+        self._adds += 1
         self._on_add(i)
         return i
 
@@ -170,29 +181,28 @@ class ReplayBuffer:
         """Forget every stored transition (seed 002 clears its buffer each epoch)."""
         self._pos = 0
         self._size = 0
+        self._clears += 1
         self._on_clear()
 
-    def state(self) -> dict[str, Any]:
+    def state(self, rows: bool = True) -> dict[str, Any]:
         """Everything :meth:`load_state` needs to continue bit for bit.
 
         The stored rows (``[:len(self)]`` of each array, oldest slot order
         kept), the write position, the size and the sampling generator's
         state, as numpy arrays and plain values (the caller converts the
         arrays for its file format).
+
+        Args:
+            rows: False leaves out the per-slot arrays (:data:`ROW_ARRAYS`),
+                for a caller that stores them itself (:class:`ReplayChunkFiles`)
+                and adds them back before :meth:`load_state`.
         """
         n = self._size
-        return {
-            "capacity": self._capacity,
-            "pos": self._pos,
-            "size": n,
-            "obs": self._obs[:n].copy(),
-            "next_obs": self._next_obs[:n].copy(),
-            "actions": self._actions[:n].copy(),
-            "rewards": self._rewards[:n].copy(),
-            "terminated": self._terminated[:n].copy(),
-            "truncated": self._truncated[:n].copy(),
-            "rng": self._rng.bit_generator.state,
-        }
+        out: dict[str, Any] = {"capacity": self._capacity, "pos": self._pos, "size": n}
+        if rows:
+            out.update({k: v.copy() for k, v in self.rows(0, n).items()})
+        out["rng"] = self._rng.bit_generator.state
+        return out
 
     def load_state(self, state: Mapping[str, Any]) -> None:
         """Restore a :meth:`state` of a buffer with the same capacity and shapes.
@@ -210,6 +220,8 @@ class ReplayBuffer:
         for name in ("obs", "next_obs", "actions", "rewards", "terminated", "truncated"):
             dst = getattr(self, f"_{name}")
             src = np.asarray(state[name])
+            if n == 0 and src.size == 0:
+                continue  # an empty buffer: a reader need not know the row shapes
             if src.shape != (n, *dst.shape[1:]):
                 raise ValueError(
                     f"replay state: {name} must have shape {(n, *dst.shape[1:])}, got {src.shape}"
@@ -217,6 +229,13 @@ class ReplayBuffer:
             dst[:n] = src
         self._size, self._pos = n, pos
         self._rng.bit_generator.state = dict(state["rng"])
+
+    ROW_ARRAYS = ("obs", "next_obs", "actions", "rewards", "terminated", "truncated")
+    """The per-slot arrays of :meth:`state` (each ``_NAME`` on the buffer)."""
+
+    def rows(self, start: int, stop: int) -> dict[str, NDArray]:
+        """Views of slots ``[start, stop)`` of every per-slot array (no copy)."""
+        return {name: getattr(self, f"_{name}")[start:stop] for name in self.ROW_ARRAYS}
 
     def sample(self, batch_size: int) -> Batch:
         """Draw ``batch_size`` transitions uniformly, with replacement.
@@ -253,6 +272,145 @@ class ReplayBuffer:
             indices=idx,
             weights=weights.astype(np.float32, copy=False),
         )
+
+
+class ReplayChunkFiles:
+    """A replay buffer's stored rows as chunk files in a folder, rewritten only where they changed.
+
+    A checkpoint that holds the whole buffer rewrites all of it every time
+    (124 MB for ``whsim train``'s 100,000 slots of ``seed-replica``), though
+    only the slots added since the previous checkpoint changed. Here slots
+    ``[k C, (k + 1) C)`` (``C = chunk_slots``) are chunk ``k``, one ``.npz``
+    file (uncompressed) named by its content's SHA-256; :meth:`write` writes
+    only the chunks with a slot added since the last :meth:`commit` and
+    returns a reference (chunk, file name, hash, rows) to store in the
+    checkpoint in place of the arrays; :func:`read_replay_chunks` reads it back.
+
+    **Crash safety.** Each chunk file is written atomically (temporary file,
+    fsync, rename) before the checkpoint that names it, and no file the
+    current or the previous checkpoint names is ever changed or deleted: a
+    new chunk content is a new name. So whichever checkpoint a reader (or a
+    ``--resume`` after a kill) finds, every file it names is there, complete,
+    and holds what the checkpoint was written with (the hash is checked on
+    reading). :meth:`commit` (called once the checkpoint itself is in place)
+    deletes the files neither of the last two checkpoints names; the previous
+    one's are kept so a reader that opened it just before the replace can
+    still read its chunks.
+
+    Content names also make a checkpoint's bytes independent of when earlier
+    checkpoints were taken: an interrupted and resumed run names the same
+    files as one never stopped.
+
+    Args:
+        folder: Where the chunk files live (created on the first write).
+        chunk_slots: Slots per chunk.
+    """
+
+    def __init__(self, folder: str | os.PathLike[str], chunk_slots: int = 4096) -> None:
+        if int(chunk_slots) < 1:
+            raise ValueError(f"chunk_slots: must be >= 1, got {chunk_slots}")
+        self.folder = Path(folder)
+        self.chunk_slots = int(chunk_slots)
+        self._files: dict[int, list[Any]] = {}  # chunk -> [chunk, name, sha256, rows] committed
+        self._mark: tuple[int, int, int] | None = None  # (adds, pos, clears) at that commit
+        self._pending: tuple[dict[int, list[Any]], tuple[int, int, int]] | None = None
+
+    def adopt(self, reference: Mapping[str, Any], buffer: ReplayBuffer) -> None:
+        """Take the files of ``reference`` (a checkpoint's, just loaded into ``buffer``) as written.
+
+        The next :meth:`write` then writes only what ``buffer`` adds from here.
+        """
+        self._files = {int(c[0]): list(c) for c in reference.get("chunks", [])}
+        self._mark = (buffer._adds, buffer._pos, buffer._clears)
+        self._pending = None
+
+    def write(self, buffer: ReplayBuffer) -> dict[str, Any]:
+        """Write the chunks of ``buffer`` changed since the last :meth:`commit`.
+
+        Returns:
+            The reference to store in the checkpoint: ``folder`` (its name),
+            ``chunk_slots`` and ``chunks``, a list of ``[chunk, file name,
+            sha256, rows]`` covering slots ``[0, len(buffer))`` in order.
+        """
+        size, c = len(buffer), self.chunk_slots
+        n_chunks = -(-size // c)
+        files = {k: v for k, v in self._files.items() if k < n_chunks}
+        for k in self._dirty(buffer, n_chunks):
+            start, stop = k * c, min((k + 1) * c, size)
+            out = io.BytesIO()
+            np.savez(out, **buffer.rows(start, stop))
+            data = out.getvalue()
+            sha = hashlib.sha256(data).hexdigest()
+            name = f"chunk{k:05d}-{sha[:24]}.npz"
+            if files.get(k, [None, None])[1] != name:
+                from whsim.atomic import atomic_write_bytes
+
+                self.folder.mkdir(parents=True, exist_ok=True)
+                atomic_write_bytes(self.folder / name, data)
+                files[k] = [k, name, sha, stop - start]
+        self._pending = (files, (buffer._adds, buffer._pos, buffer._clears))
+        return {
+            "folder": self.folder.name,
+            "chunk_slots": c,
+            "chunks": [files[k] for k in range(n_chunks)],
+        }
+
+    def commit(self) -> None:
+        """The checkpoint of the last :meth:`write` is in place: drop files no longer named."""
+        if self._pending is None:
+            return
+        old = {str(v[1]) for v in self._files.values()}
+        self._files, self._mark = self._pending
+        self._pending = None
+        keep = {str(v[1]) for v in self._files.values()} | old
+        if self.folder.is_dir():
+            for path in self.folder.glob("chunk*.npz"):
+                if path.name not in keep:
+                    path.unlink(missing_ok=True)
+
+    def _dirty(self, buffer: ReplayBuffer, n_chunks: int) -> list[int]:
+        """Chunks below ``n_chunks`` with a slot added since the last commit (all at first)."""
+        if self._mark is None or self._mark[2] != buffer._clears:
+            return list(range(n_chunks))
+        adds0, pos0, _ = self._mark
+        n = buffer._adds - adds0
+        if n >= buffer.capacity:
+            return list(range(n_chunks))
+        slots = (pos0 + np.arange(n)) % buffer.capacity
+        chunks = np.unique(slots // self.chunk_slots)
+        # A chunk with no new slot but missing from the files (none yet) is written too.
+        missing = [k for k in range(n_chunks) if k not in self._files]
+        return sorted({int(k) for k in chunks if k < n_chunks} | set(missing))
+
+
+def read_replay_chunks(folder: str | os.PathLike[str], reference: Mapping[str, Any]) -> dict:
+    """The per-slot arrays a :meth:`ReplayChunkFiles.write` reference names, joined in slot order.
+
+    Raises:
+        ValueError: A chunk file missing, unreadable, of another content
+            (hash) or not covering the slots in order.
+    """
+    folder = Path(folder)
+    parts: dict[str, list[NDArray]] = {name: [] for name in ReplayBuffer.ROW_ARRAYS}
+    for i, (k, name, sha, rows) in enumerate(reference["chunks"]):
+        if int(k) != i:
+            raise ValueError(f"replay chunks: chunk {k} where chunk {i} belongs")
+        path = folder / str(name)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise ValueError(f"replay chunk {path}: cannot read it ({exc.strerror})") from exc
+        if hashlib.sha256(data).hexdigest() != sha:
+            raise ValueError(f"replay chunk {path}: its content does not match the checkpoint")
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            for key in ReplayBuffer.ROW_ARRAYS:
+                arr = z[key]
+                if arr.shape[0] != int(rows):
+                    raise ValueError(
+                        f"replay chunk {path}: {key} has {arr.shape[0]} rows, not {rows}"
+                    )
+                parts[key].append(arr)
+    return {key: np.concatenate(v) if v else np.zeros((0,)) for key, v in parts.items()}
 
 
 class SumTree:
@@ -550,9 +708,9 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         self._max_priority = max(self._max_priority, float(priority.max(initial=0.0)))
         self._tree.update(idx, priority**self._alpha)
 
-    def state(self) -> dict[str, Any]:
+    def state(self, rows: bool = True) -> dict[str, Any]:
         """:meth:`ReplayBuffer.state` plus the priorities and the beta anneal counter."""
-        out = super().state()
+        out = super().state(rows)
         out["priorities"] = self._tree.leaves()[: self._size]
         out["max_priority"] = self._max_priority
         out["sample_calls"] = self._sample_calls

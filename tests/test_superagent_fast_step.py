@@ -1,0 +1,73 @@
+"""The super-agent's MLP gradient step without autograd equals the autograd one, bit for bit.
+
+:meth:`~policies.learning.branching.SuperAgent.train_step` writes the MLP
+body's backward pass out by hand (for speed); these tests run it beside
+:meth:`~policies.learning.branching.SuperAgent.train_step_autograd` on the
+same batches and check every weight, every optimizer moment, the loss and the
+mean Q with ``torch.equal`` / ``==``.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
+
+torch.set_num_threads(1)  # as the CLI trains
+
+
+def _filled_agent(heads: list[int], obs_shape: tuple[int, ...], **config) -> SuperAgent:
+    """An agent whose replay buffer is full of random sparse 0/1 transitions."""
+    cfg = replace(SUPERAGENT_CONFIG, hidden=(32, 16), buffer_size=500, batch_size=16, **config)
+    agent = SuperAgent(obs_shape, heads, cfg)
+    rng = np.random.default_rng(3)
+    for _ in range(cfg.buffer_size):
+        obs = (rng.random(obs_shape) < 0.1).astype(np.float32)
+        nxt = (rng.random(obs_shape) < 0.1).astype(np.float32)
+        action = rng.integers(0, heads[0], size=len(heads))
+        agent.buffer.add(obs, action, float(rng.normal()), nxt, bool(rng.random() < 0.1), False)
+    return agent
+
+
+@pytest.mark.parametrize(
+    ("heads", "loss", "obs_shape"),
+    [
+        ([5, 5], "huber", (23,)),
+        ([25], "huber", (23,)),
+        ([5, 5, 5], "mse", (23,)),
+        ([5, 5], "huber", (2, 3, 4)),  # an MLP over a shaped observation (its Flatten)
+    ],
+)
+def test_mlp_step_equals_autograd(heads: list[int], loss: str, obs_shape: tuple) -> None:
+    fast = _filled_agent(heads, obs_shape, loss=loss)
+    ref = copy.deepcopy(fast)
+    for step in range(40):
+        batch = fast.buffer.sample(fast.config.batch_size)
+        ref.buffer.sample(ref.config.batch_size)  # keep both samplers in step
+        assert fast.train_step(batch) == ref.train_step_autograd(batch), step
+        assert fast.last_mean_q == ref.last_mean_q, step
+        if step == 20:  # a target copy in between: the targets change too
+            for agent in (fast, ref):
+                agent.target.load_state_dict(agent.online.state_dict())
+    for a, b in zip(fast.online.parameters(), ref.online.parameters(), strict=True):
+        assert torch.equal(a, b)
+    ours, theirs = fast.optimizer.state_dict()["state"], ref.optimizer.state_dict()["state"]
+    assert ours.keys() == theirs.keys()
+    for k in ours:
+        for name in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(ours[k][name], theirs[k][name]), (k, name)
+    assert fast.num_updates == ref.num_updates == 40
+
+
+def test_cnn_body_keeps_autograd() -> None:
+    agent = SuperAgent((3, 4, 5), [5, 5], replace(SUPERAGENT_CONFIG, hidden=(8,)), body="cnn")
+    for _ in range(20):
+        agent.buffer.add(np.zeros((3, 4, 5)), [1, 2], 1.0, np.ones((3, 4, 5)), False, False)
+    ref = copy.deepcopy(agent)
+    batch = agent.buffer.sample(8)
+    assert agent.train_step(batch) == ref.train_step_autograd(batch)
