@@ -294,13 +294,14 @@ def assert_same_day(a: DayResult, b: DayResult) -> None:
 def plain_day(monkeypatch, scenario, day: int, policy: str | None = None) -> DayResult:
     """The day with every shortcut off: the numpy world and policies, every tick
     computed, each through the event queue (an observer keeps ticks from chaining)."""
-    from policies.dispatch import asnas_kernels
+    from policies.dispatch import asnas_kernels, ddqn_kernels
     from policies.navigation import shortest_path
 
     seen: list[float] = []
     with monkeypatch.context() as m:
         m.setattr(world_kernel, "COMPILED", False)
         m.setattr(asnas_kernels, "COMPILED", False)
+        m.setattr(ddqn_kernels, "COMPILED", False)
         m.setattr(shortest_path, "_COMPILED", False)
         d_spec, n_spec = resolve_policies(scenario, policy)
         policies = (make_dispatcher(d_spec), make_navigator(n_spec))
@@ -317,6 +318,8 @@ DAYS = [
     ("seed-replica-congested", None, 6_000),
     ("seed-replica", "asnas", 4_000),
     ("aisles", None, 1_200),
+    # ddqn: frozen stretches of a parked fleet (its answer repeats in a repeated state)
+    ("seed-replica", "ddqn", 6_000),
 ]
 
 

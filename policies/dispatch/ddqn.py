@@ -40,7 +40,8 @@ Parking needs the dispatcher to move idle robots, which a dispatcher cannot
 ``park`` (:mod:`policies.navigation.park`): shortest-path, except that an idle
 robot heads for the park cell its dispatcher chose. Idle robots then move
 while no order waits, so ``needs_every_tick`` is True (the engine ticks the
-whole day; the network runs only at decision points).
+whole day but for frozen stretches, see ``pure``; the network runs only at
+decision points).
 
 Model files (``torch.load(weights_only=True)``): a dict with ``format``
 (:data:`FORMAT`), ``version`` (:data:`FORMAT_VERSION`), ``features`` (the
@@ -61,6 +62,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from policies.dispatch import ddqn_kernels
 from whsim import modelfile
 from whsim.errors import ModelFileError
 from whsim.layout import UNREACHABLE
@@ -290,6 +292,32 @@ def greedy_match(
     Returns:
         ``(R,)`` the column chosen for each robot.
     """
+    if ddqn_kernels.COMPILED:
+        out = np.full(q.shape[0], -1, dtype=np.int64)
+        limited = declines is not None and budget is not None
+        ddqn_kernels.greedy_match_kernel(
+            np.ascontiguousarray(q),
+            mask,
+            np.ascontiguousarray(keys, dtype=np.int64),
+            exclusive,
+            declines if limited else mask,
+            int(budget) if limited else 0,
+            limited,
+            out,
+        )
+        return out
+    return _greedy_match_python(q, mask, keys, exclusive, declines, budget)
+
+
+def _greedy_match_python(
+    q: np.ndarray,
+    mask: np.ndarray,
+    keys: np.ndarray,
+    exclusive: np.ndarray,
+    declines: np.ndarray | None = None,
+    budget: int | None = None,
+) -> np.ndarray:
+    """:func:`greedy_match` in Python: the reference its compiled loop is tested against."""
     r, c = q.shape
     out = np.full(r, -1, dtype=np.int64)
     flat = np.where(mask, q, -np.inf).ravel()
@@ -377,6 +405,13 @@ class DDQNDispatcher:
 
     name: ClassVar[str] = "ddqn"
     needs_every_tick: ClassVar[bool] = True
+    pure: ClassVar[bool] = True
+    """Asking again in a state that repeats (no arrival, move, pickup or
+    drop-off since) returns the standing decision and changes nothing: the
+    network runs only when the decision signature changes. So the engine may
+    account the ticks of a frozen stretch at once (``DayEngine``: a parked
+    fleet waiting for the next order is most of a ddqn day); tested equal to
+    ticking them."""
     navigator: ClassVar[str] = "park"
     param_ranges: ClassVar[dict[str, tuple[float | None, float | None]]] = {
         "max_decline_age": (0, None)
@@ -455,28 +490,70 @@ class DDQNDispatcher:
         self._parkable = self._demand.copy()
         self._parkable[nb[nb >= 0]] = False
         self._seen = 0
+        self._n_dem = max(int(self._demand.sum()), 1)
+        self._park: np.ndarray | None = None  # the park cells, until the next arrival
         self._sig: tuple | None = None
         n = view.n_robots
         self._assignment = np.full(n, NO_ORDER, dtype=np.int64)
         self.park_target = np.full(n, -1, dtype=np.int64)
         self.decisions = 0
-        self.hazard = 0.0
+        self.hazard = 0.0  # at the last decision; computed while a recorder listens
         _PAIRS[view] = self
 
     # ------------------------------------------------------------- features
     def _rates(self, now: float) -> np.ndarray:
         """Observed arrivals per step of each cell (a weak flat prior early in the day)."""
-        prior = 1.0 / max(int(self._demand.sum()), 1)
+        prior = 1.0 / self._n_dem
         return np.where(self._demand, (self._counts + prior) / (now + 60.0), 0.0)
 
     def features(self, view: WorldView) -> tuple[np.ndarray, ...]:
         """Candidates of every deciding robot at this tick.
+
+        One compiled call (:func:`~policies.dispatch.ddqn_kernels.fill_features`)
+        around the numpy reductions; :meth:`_features_arrays` is the numpy
+        reference it equals bit for bit (tested).
 
         Returns:
             ``robots (R,)``, ``feats (R, C, F)`` float32, ``mask (R, C)``,
             ``keys (R, C)`` (order id, or ``-2 - cell`` for a park / stay
             cell), ``exclusive (R, C)`` and the rates per cell.
         """
+        if not ddqn_kernels.COMPILED:
+            return self._features_arrays(view)
+        cfg = self.model.config
+        now = float(view.now)
+        m = view.n_orders
+        if m > self._seen:
+            np.add.at(self._counts, view.order_cell[self._seen : m], 1.0)
+            self._seen = m
+            self._park = None
+        rates = self._rates(now)
+        total = rates.sum()
+        share = rates / total if total > 0 else rates
+        hot = (self._dist @ share.astype(np.float32)) / self._dmax
+        layout = view.layout
+        robots, feats, mask, keys, excl = ddqn_kernels.fill_features(
+            view.cell_order, view.order_cell, view.order_arrival, view.robot_order,
+            view.robot_cell, view.robot_load, view.available, layout.nearest_entrance,
+            layout.entrance_distance, self._dist, self._ent_d, hot, rates,
+            self._park_cells(rates, cfg.n_park), self.park_target, now, self._dmax,
+            float(self._n_dem), max(float(total), 1e-12), cfg.k_orders, cfg.n_candidates,
+            N_FEATURES, bool(self.chaining),
+        )  # fmt: skip
+        return robots, feats, mask, keys, excl, rates
+
+    def _park_cells(self, rates: np.ndarray, n_park: int) -> np.ndarray:
+        """The park candidates: the ``n_park`` hottest parkable cells (ties: lowest id).
+
+        Every cell's rate has the same denominator, so their order is that of
+        the arrival counts: it changes only with an arrival, and is kept until then.
+        """
+        if self._park is None:
+            self._park = np.argsort(-np.where(self._parkable, rates, -1.0), kind="stable")[:n_park]
+        return self._park
+
+    def _features_arrays(self, view: WorldView) -> tuple[np.ndarray, ...]:
+        """:meth:`features` in numpy: the reference the compiled path is tested against."""
         cfg = self.model.config
         k_ord, n_park = cfg.k_orders, cfg.n_park
         c_all = cfg.n_candidates
@@ -582,14 +659,46 @@ class DDQNDispatcher:
         a = self._assignment
         a[:] = NO_ORDER
         self.park_target[:] = -1
+        recording = self.recorder is not None
         if len(robots) == 0:
-            self.hazard = self._hazard(view, rates)
+            if recording:
+                self.hazard = self._hazard(view, rates)
             return a
         q = self.model.q(feats)
         if self.epsilon > 0.0:
             explore = self._rng.random(len(robots)) < self.epsilon
             if explore.any():
                 q[explore] = self._rng.random((int(explore.sum()), q.shape[1]))
+        if ddqn_kernels.COMPILED:
+            chosen = np.full(len(robots), -1, dtype=np.int64)
+            ddqn_kernels.finish_decision(
+                q, mask, keys, excl, robots, view.cell_order, view.robot_cell, view.robot_load,
+                view.order_arrival, float(view.now), self.max_decline_age, chosen, a,
+                self.park_target,
+            )  # fmt: skip
+        else:
+            chosen = self._finish_arrays(view, q, robots, mask, keys, excl)
+        self.decisions += 1
+        if recording:
+            # The trainer's reward integrates it; without a trainer nothing reads it.
+            self.hazard = self._hazard(view, rates)
+            self.recorder(Decision(float(view.now), robots, feats, mask, chosen, self.hazard))
+        return a
+
+    def _finish_arrays(
+        self,
+        view: WorldView,
+        q: np.ndarray,
+        robots: np.ndarray,
+        mask: np.ndarray,
+        keys: np.ndarray,
+        excl: np.ndarray,
+    ) -> np.ndarray:
+        """The decision after scoring, in numpy (the reference of
+        :func:`~policies.dispatch.ddqn_kernels.finish_decision`): forced pickups,
+        the decline budget, the matching, then each robot's order or park cell.
+        Changes ``q`` and ``mask`` in place; returns the column chosen per robot."""
+        a = self._assignment
         # An empty robot standing on a waiting order takes it: the pickup costs
         # nothing, and no other robot can reach the order while it stands there.
         under = view.cell_order[view.robot_cell[robots]]
@@ -600,18 +709,14 @@ class DDQNDispatcher:
             mask[rows] &= hit
             q[rows] = np.where(hit, np.inf, q[rows])
         declines, budget = self._decline_budget(view, robots, keys, mask)
-        chosen = greedy_match(q, mask, keys, excl, declines, budget)
+        chosen = _greedy_match_python(q, mask, keys, excl, declines, budget)
         for row, (i, j) in enumerate(zip(robots.tolist(), chosen.tolist(), strict=True)):
             key = int(keys[row, j])
             if key >= 0:
                 a[i] = key
             elif j < mask.shape[1] - 1:
                 self.park_target[i] = -2 - key
-        self.decisions += 1
-        self.hazard = self._hazard(view, rates)
-        if self.recorder is not None:
-            self.recorder(Decision(float(view.now), robots, feats, mask, chosen, self.hazard))
-        return a
+        return chosen
 
     def _decline_budget(
         self, view: WorldView, robots: np.ndarray, keys: np.ndarray, mask: np.ndarray

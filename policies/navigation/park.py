@@ -14,10 +14,43 @@ from typing import ClassVar
 
 import numpy as np
 
+from policies.base import PolicyContext
 from policies.navigation.shortest_path import ShortestPath
 from whsim.world import NO_ORDER, WorldView
 
 __all__ = ["ParkNavigator"]
+
+
+def park_goals(goals, park, robot_load, robot_order, robot_cell, is_entrance, out):
+    """Each robot's goal, an idle one's park cell instead where it has one.
+
+    Writes ``out`` and returns whether any goal changed. An idle robot on an
+    entrance whose world goal lies elsewhere (a loaded robot needs the
+    entrance) keeps that goal: it vacates the entrance first.
+    """
+    changed = False
+    for i in range(goals.shape[0]):
+        g = goals[i]
+        p = park[i]
+        c = robot_cell[i]
+        if (
+            p >= 0
+            and robot_load[i] == NO_ORDER
+            and robot_order[i] == NO_ORDER
+            and not (is_entrance[c] and g != c)
+        ):
+            g = p
+            changed = True
+        out[i] = g
+    return changed
+
+
+try:  # compiled: it runs every tick of a ddqn day
+    from numba import njit
+
+    park_goals = njit(cache=True)(park_goals)
+except ImportError:  # pragma: no cover - numba is a core dependency
+    pass
 
 
 class ParkNavigator(ShortestPath):
@@ -29,18 +62,27 @@ class ParkNavigator(ShortestPath):
 
     name: ClassVar[str] = "park"
 
+    def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
+        """Start a day (the paired dispatcher is looked up on the first tick)."""
+        super().reset(view, rng, context)
+        self._paired: tuple | None = None
+
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals`` (idle robots: their park cell)."""
-        from policies.dispatch.ddqn import park_target_of
+        paired = getattr(self, "_paired", None)
+        if paired is None or paired[0] is not view:
+            from policies.dispatch.ddqn import _PAIRS
 
-        park = park_target_of(view)
-        if park is not None and len(park) == view.n_robots and park.max(initial=-1) >= 0:
-            idle = (view.robot_load == NO_ORDER) & (view.robot_order == NO_ORDER) & (park >= 0)
-            # An idle robot on an entrance that a loaded robot needs keeps the
-            # world's goal (it vacates the entrance first).
-            cells = view.robot_cell
-            idle &= ~(view.layout.is_entrance[cells] & (goals != cells))
-            if np.count_nonzero(idle):
-                goals = goals.copy()
-                goals[idle] = park[idle]
+            paired = self._paired = (view, _PAIRS.get(view))
+        dispatcher = paired[1]
+        if dispatcher is not None:
+            park = dispatcher.park_target  # replaced at the dispatcher's reset
+            if len(park) == view.n_robots:
+                out = np.empty_like(goals)
+                layout = view.layout
+                if park_goals(
+                    goals, park, view.robot_load, view.robot_order, view.robot_cell,
+                    layout.is_entrance, out,
+                ):  # fmt: skip
+                    goals = out
         return super().moves(view, goals)

@@ -266,7 +266,7 @@ class ShortestPath:
         nbrs = layout.neighbors
         wanted = nbrs[cells[waiting], acts[waiting]]
         idle = (~active) & (view.robot_load == NO_ORDER) & (view.robot_order == NO_ORDER)
-        movers = np.flatnonzero(idle & np.isin(cells, wanted))
+        movers = np.flatnonzero(idle & _member(cells, wanted))
         if len(movers) == 0:
             return
         avoid = set(wanted.tolist()) | set(cells[active].tolist())
@@ -304,6 +304,14 @@ class ShortestPath:
                     exit_cell = cells[other]
                     acts[robot] = next(a for a in _MOVES if nbrs[cells[robot], a] == exit_cell)
                     break
+
+
+def _member(values: np.ndarray, of: np.ndarray) -> np.ndarray:
+    """``np.isin(values, of)``, by one broadcast comparison while that is small
+    (``np.isin`` sorts, about 80 us even for two robots)."""
+    if len(values) * len(of) <= 4096:
+        return (values[:, None] == of[None, :]).any(axis=1)
+    return np.isin(values, of)
 
 
 _PLAN_IDLE, _PLAN_DONE, _PLAN_PATIENCE, _PLAN_PAIRED = 0, 1, 2, 3
