@@ -237,6 +237,27 @@ def test_asnas_compiled_exact_path_equals_the_array_path(seed: int) -> None:
 
 
 @needs_numba
+@pytest.mark.parametrize("seed", range(30))
+def test_hungarian_compiled_small_path_equals_scipy(seed: int) -> None:
+    from policies.dispatch import hungarian_kernels
+    from policies.dispatch.hungarian import Hungarian
+
+    dispatchers = [Hungarian(chaining=c) for c in (False, True)]
+    taken = 0
+    for w, _ in random_states(seed):
+        v = w.view
+        for d in dispatchers:
+            want = MatrixDispatcher.assign(d, v)  # costs, then scipy's solver
+            out = np.empty(v.n_robots, dtype=np.int64)
+            args = d._kernel_args(v)
+            if hungarian_kernels.hungarian_small(*args, v.order_cell, d.chaining, out):
+                taken += 1
+                assert np.array_equal(out, want), d
+            assert np.array_equal(d.assign(v), want)
+    assert taken > 10  # the compiled path answers (it declines only ties and big instances)
+
+
+@needs_numba
 def test_asnas_compiled_path_leaves_the_pruned_path_past_its_limit() -> None:
     for w, _ in random_states(3):
         d = AsnasSwap()
@@ -294,7 +315,7 @@ def assert_same_day(a: DayResult, b: DayResult) -> None:
 def plain_day(monkeypatch, scenario, day: int, policy: str | None = None) -> DayResult:
     """The day with every shortcut off: the numpy world and policies, every tick
     computed, each through the event queue (an observer keeps ticks from chaining)."""
-    from policies.dispatch import asnas_kernels, ddqn_kernels
+    from policies.dispatch import asnas_kernels, ddqn_kernels, hungarian_kernels
     from policies.navigation import shortest_path
 
     seen: list[float] = []
@@ -302,6 +323,7 @@ def plain_day(monkeypatch, scenario, day: int, policy: str | None = None) -> Day
         m.setattr(world_kernel, "COMPILED", False)
         m.setattr(asnas_kernels, "COMPILED", False)
         m.setattr(ddqn_kernels, "COMPILED", False)
+        m.setattr(hungarian_kernels, "COMPILED", False)
         m.setattr(shortest_path, "_COMPILED", False)
         d_spec, n_spec = resolve_policies(scenario, policy)
         policies = (make_dispatcher(d_spec), make_navigator(n_spec))
@@ -320,6 +342,7 @@ DAYS = [
     ("aisles", None, 1_200),
     # ddqn: frozen stretches of a parked fleet (its answer repeats in a repeated state)
     ("seed-replica", "ddqn", 6_000),
+    ("seed-replica", "hungarian", 4_000),
 ]
 
 

@@ -36,6 +36,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import min_weight_full_bipartite_matching
 
+from policies.dispatch import hungarian_kernels as _kernels
 from policies.dispatch.asnas import (
     MatrixDispatcher,
     greedy_nearest,
@@ -43,6 +44,7 @@ from policies.dispatch.asnas import (
     swap_nearest,
 )
 from whsim.layout import UNREACHABLE
+from whsim.world import WorldView
 
 __all__ = [
     "EXACT_MAX_PAIRS",
@@ -244,6 +246,43 @@ class Hungarian(MatrixDispatcher):
 
     name: ClassVar[str] = "hungarian"
     exact_max_pairs: float = EXACT_MAX_PAIRS
+
+    @property
+    def pure(self) -> bool:
+        """Its answer is a function of the robots' cells and loads and the
+        waiting orders alone, and asking changes nothing (the scale path's
+        cache returns what it would compute): the engine may skip ticks that
+        repeat a state (see ``DayEngine``). A subclass with its own
+        :meth:`assign` or :meth:`columns` is not taken to be pure unless it says so."""
+        return type(self).assign is Hungarian.assign and type(self).columns is Hungarian.columns
+
+    def assign(self, view: WorldView) -> np.ndarray:
+        """The optimal assignment for the current state.
+
+        On a floor with an all-pairs table, a small instance is one compiled
+        call (:func:`~policies.dispatch.hungarian_kernels.hungarian_small`),
+        which gives scipy's answer or declines (tested); otherwise, and when
+        it declines, :meth:`MatrixDispatcher.assign` with scipy.
+        """
+        fast = self._fast
+        if fast is None or fast[0] is not view:
+            fast = self._fast = (view, self._kernel_args(view))
+        if fast[1] is not None and not view.n_unavailable:
+            out = np.empty(view.n_robots, dtype=np.int64)
+            # order_cell is read each tick: the world rebinds it as orders grow.
+            if _kernels.hungarian_small(*fast[1], view.order_cell, self.chaining, out):
+                return out
+        return super().assign(view)
+
+    def _kernel_args(self, view: WorldView) -> tuple | None:
+        """The fixed arguments of the compiled small path for ``view``, or None without one."""
+        layout = view.layout
+        if not _kernels.COMPILED or layout.all_pairs is None:
+            return None
+        if type(self).columns is not Hungarian.columns:
+            return None
+        return (layout.all_pairs, view.cell_order, view.robot_cell, view.robot_load,
+                layout.nearest_entrance, layout.entrance_distance)  # fmt: skip
 
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """The optimal assignment (see :func:`optimal_columns`)."""
