@@ -74,23 +74,25 @@ def random_instance(rng: np.random.Generator, robots: int, n: int, k: int) -> In
 SIZES = [(1, 4, 3), (2, 4, 2), (2, 5, 2), (3, 4, 2), (2, 3, 3), (1, 0, 2), (3, 2, 1)]
 
 
+@pytest.mark.parametrize("solver", ["cp-sat", "exact"])
 @pytest.mark.parametrize(("robots", "n", "k"), SIZES)
-def test_solution_is_optimal_against_brute_force(robots, n, k):
+def test_solution_is_optimal_against_brute_force(robots, n, k, solver):
     rng = np.random.default_rng(robots * 100 + n * 10 + k)
     for _ in range(6):
         inst = random_instance(rng, robots, n, k)
-        sol = solve_instance(inst)
+        sol = solve_instance(inst, solver=solver)
         on_time, busy, travel = route_figures(inst, sol.routes)
         assert (sol.on_time, sol.busy, sol.travel) == (on_time, busy, travel)
         assert (on_time, busy, -travel) == brute_force(inst)
 
 
 @pytest.mark.slow
-def test_routes_keep_the_rules():
+@pytest.mark.parametrize("solver", ["cp-sat", "exact"])
+def test_routes_keep_the_rules(solver):
     rng = np.random.default_rng(7)
     for _ in range(20):
         inst = random_instance(rng, 3, 6, 3)
-        sol = solve_instance(inst)
+        sol = solve_instance(inst, solver=solver)
         planned = [j for route in sol.routes for j in route]
         assert len(planned) == len(set(planned))  # one robot per order
         assert all(len(route) <= inst.k for route in sol.routes)
@@ -208,14 +210,16 @@ def assert_same_day(a: DayResult, b: DayResult, same_ticks: bool = True) -> None
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("latency", ["0", "3"])
-def test_same_seed_days_replay_exactly(latency):
-    a = run_day(f"milp:latency={latency}")
-    b = run_day(f"milp:latency={latency}")
+@pytest.mark.parametrize(("latency", "solver"), [("0", "auto"), ("3", "auto"), ("3", "cp-sat")])
+def test_same_seed_days_replay_exactly(latency, solver):
+    a = run_day(f"milp:latency={latency};solver={solver}")
+    b = run_day(f"milp:latency={latency};solver={solver}")
     assert_same_day(a, b)
     assert a.extra["solves"] > 10
-    assert a.extra["solver"] == "exact" and a.extra["solver_version"]
-    assert a.extra["solves_exact"] == a.extra["solves"] and a.extra["solves_cp_sat"] == 0
+    name = "exact" if solver == "auto" else "CP-SAT"  # seed-replica: always within the gate
+    assert a.extra["solver"] == name and a.extra["solver_version"]
+    assert a.extra["solves_exact" if solver == "auto" else "solves_cp_sat"] == a.extra["solves"]
+    assert set(a.traces["latency_trace"]["solver"]) == {name}
     assert set(a.traces["latency_trace"]["status"]) == {"OPTIMAL"}
 
 
@@ -243,6 +247,14 @@ def test_a_trace_replays_the_day_that_recorded_it(tmp_path):
     # A run folder or the file itself.
     assert_same_day(rec, run_day(f"milp:latency=trace:{tmp_path}"))
     assert_same_day(rec, run_day(f"milp:latency=trace:{tmp_path / 'latency_trace.csv'}"))
+
+
+@pytest.mark.slow
+def test_a_trace_from_before_the_solver_column_replays(tmp_path):
+    rec = run_day("milp:latency=3")
+    trace = rec.traces["latency_trace"].drop(columns="solver")
+    trace.assign(day=rec.day)[["day", *trace.columns]].to_csv(tmp_path / "old.csv", index=False)
+    assert_same_day(rec, run_day(f"milp:latency=trace:{tmp_path / 'old.csv'}"))
 
 
 @pytest.mark.slow

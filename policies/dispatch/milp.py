@@ -396,6 +396,18 @@ def solve_instance(
     return _solve_cp_sat(inst, time_limit, work_limit, threads, seed, neighbours)
 
 
+class _CpModel(cp_model.CpModel):
+    """``CpModel`` without its camel-case aliases of every method.
+
+    OR-Tools 9.15 builds them (``_add_pre_pep8_methods``) in each model's
+    constructor, about 1.4 ms, more than a small solve; this module calls
+    the snake-case names only, and the model proto is the same.
+    """
+
+    def _add_pre_pep8_methods(self) -> None:
+        pass
+
+
 def _solve_cp_sat(
     inst: Instance,
     time_limit: float,
@@ -408,7 +420,7 @@ def _solve_cp_sat(
     n_robots, n = inst.n_robots, inst.n_orders
     if n == 0:
         return Solution([[] for _ in range(n_robots)], 0, 0, 0, "EMPTY", 0.0)
-    m = cp_model.CpModel()
+    m = _CpModel()
     robot_node = [1 + r for r in range(n_robots)]
     order_node = [1 + n_robots + j for j in range(n)]
     arcs: list[tuple[int, int, Any]] = []

@@ -20,16 +20,17 @@ they share, so small models are solved exactly by enumeration:
    first) from the next one's by trying each of its order sets inside
    ``A``;
 3. robot by robot from the first, with the orders the robots before it took
-   removed: in lexicographic order of its route (as Python compares lists of
-   columns: the empty route first, then ``[0]``, ``[0, 1]``, ``[0, 1, 2]``,
-   ..., ``[1]``, ...), the first route that, with the best of the robots
-   after it, reaches the optimum.
+   removed: the first route, in the order below, that with the best of the
+   robots after it reaches the optimum.
 
-**Tie rule.** So among optimal plans the one chosen is the lexicographically
-smallest list of routes: robot 0's route as small as any optimum allows,
-then robot 1's given it, and so on. CP-SAT returns an arbitrary optimum, so
-the plans may differ on ties; the figures (``on_time``, ``busy``,
-``travel``) and the objective never do.
+**Tie rule.** Routes are ordered as Python compares lists of columns
+(``[0] < [0, 1] < [0, 1, 2] < [0, 2] < [1]``), except that the empty route
+comes after every other. Among the optimal plans the one chosen is the
+smallest list of routes in that order: robot 0's route as small as any
+optimum allows, then robot 1's given it, and so on. So on a tie the
+lower-numbered robot works and the lower columns (the earlier orders) go
+first. CP-SAT returns an arbitrary optimum, so the plans may differ on ties;
+the figures (``on_time``, ``busy``, ``travel``) and the objective never do.
 
 :func:`exact_routes` is plain Python (the reference the tests compare with),
 compiled with numba (a core dependency) at the end of the module. Its cost
@@ -205,11 +206,12 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
                             top = v
                 rest[r, a] = top
 
-    # 3. Robot by robot, the first route (lexicographic) that keeps the optimum.
+    # 3. Robot by robot, the first route (lexicographic, the empty one last)
+    # that keeps the optimum.
     avail = n_sets - 1
     total = np.int64(0)
     for r in range(n_robots):
-        top = rest[r + 1, avail]  # the empty route, the smallest
+        top = _NEG
         pick = -1
         for c in range(count[r]):
             s = route_mask[r, c]
@@ -218,7 +220,7 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
                 if v > top:
                     top = v
                     pick = c
-        if pick >= 0:
+        if pick >= 0 and top >= rest[r + 1, avail]:  # else the empty route is better
             for p in range(route_len[r, pick]):
                 routes[r, p] = route_cols[r, pick, p]
             total += route_val[r, pick]
