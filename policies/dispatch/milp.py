@@ -47,8 +47,33 @@ robot any change in travel. ``busy`` keeps the policy live: without it an
 order that no robot can deliver within ``H`` (a far corner of a large map)
 would never be served, as serving it adds travel and no on-time order.
 
-**Solver.** CP-SAT (``ortools.sat.python.cp_model``), not the MIP solvers
-behind ``ortools.linear_solver``: the data are integers (BFS distances), the
+**Solvers** (the ``solver`` parameter). The objective is a sum over robots
+of what each route earns, and routes interact only through the orders they
+share, so a small model is solved exactly by enumeration
+(:mod:`policies.dispatch.milp_kernels`, compiled with numba): every route of
+every robot, then a dynamic programme over the sets of orders the robots
+take. It returns an optimal plan always, and among the optimal ones a fixed
+one: the smallest list of routes, robot by robot, in the order Python
+compares lists of columns but with the empty route last (on a tie the
+lower-numbered robot works, the earlier orders go first). Its cost grows as
+``2^n`` and as the number of routes, so ``solver=auto`` (the default) uses
+it within a size gate, :func:`exact_fits`: at most :data:`EXACT_MAX_ORDERS`
+orders, a complete graph (``n <= neighbours``: the model CP-SAT would
+solve) and :func:`~policies.dispatch.milp_kernels.exact_work` at most
+:data:`EXACT_MAX_WORK` (some 30 ms of compiled loops), and CP-SAT above it.
+Every seed-replica model (two robots, ``k = 3``: at most 12 orders) is
+within the gate; a solve takes tens of microseconds. ``solver=cp-sat``
+solves every model with CP-SAT (the behaviour before the exact solver);
+``solver=exact`` every model exactly, and is refused for a fleet whose
+models may pass :data:`EXACT_MAX_ORDERS` (``2 * k * robots`` orders). The
+two solvers reach the same optimum (``on_time``, ``busy``, ``travel`` and
+the objective; tested against each other and a brute force), but CP-SAT
+picks an arbitrary plan among tied optima, so the plans, and the day
+after the first tie, may differ. Each solve's solver is in the trace
+(``solver``) and the day's summary counts them.
+
+CP-SAT (``ortools.sat.python.cp_model``), not the MIP solvers behind
+``ortools.linear_solver``: the data are integers (BFS distances), the
 routes constraint and the enforcement literals state the model without
 big-M rows, CP-SAT ships with OR-Tools (no licence or extra backend), and
 with ``num_workers=1`` and a fixed ``random_seed`` its search is
@@ -56,11 +81,13 @@ deterministic, so with no time limit every solve replays exactly. A
 ``time_limit`` (wall clock) makes the result depend on the machine; a
 ``work_limit`` (CP-SAT's ``max_deterministic_time``, in its deterministic
 work units of roughly a second) caps a solve and still replays exactly.
-The model is exact and fast at the fleet sizes of the shipped scenarios
-(milliseconds on seed-replica, about 0.1 s with 50 robots and a dozen
-waiting orders on warehouse-10-20); a large backlog is a team
-orienteering problem that CP-SAT may not close for minutes, so give large
-fleets a ``work_limit``.
+Neither limit applies to the exact solver. CP-SAT is fast on the models a
+day mostly makes (one or two waiting orders: milliseconds; about 0.1 s
+with 50 robots and a dozen waiting orders on warehouse-10-20) but not on
+every model: a seed-replica floor with 12 waiting orders and a 40-step
+horizon is not proved optimal in 20 s (the exact solver: well under a
+millisecond). A large backlog is a team orienteering problem that CP-SAT
+may not close for minutes, so give large fleets a ``work_limit``.
 
 **Deadline and Ctrl-C.** Every solve has a wall-clock deadline:
 ``time_limit``, or :data:`SOLVE_DEADLINE` seconds when it is 0, so no solve
@@ -72,15 +99,16 @@ solve runs in a helper thread (one per process) while the main thread
 waits, so Ctrl-C (or the CLI's SIGTERM) raises there at once, stops the
 search (``CpSolver.stop_search``) and propagates within milliseconds. The
 helper thread changes nothing in the search, which stays single-threaded
-and deterministic.
+and deterministic. The exact solver runs in the calling thread, within the
+gate's tens of milliseconds at most, so a Ctrl-C waits for it.
 
 **Model size.** At most ``2 * k * robots`` waiting orders enter a model:
 first each robot's ``k`` nearest (by ``a[r, j]``), then the orders nearest
 to any robot or to an entrance, ties to the earlier order. Each robot's first
 arcs go to its :data:`NEIGHBOURS` nearest candidates and each order's
 successor arcs to the candidates nearest its drop-off entrance; below that
-many candidates the graph is complete and the model exact. On seed-replica
-(two robots, ``k = 3``: at most 12 orders) a solve takes milliseconds.
+many candidates the graph is complete and the model exact (the exact solver
+always takes the complete graph, and ``auto`` gives it only such models).
 
 **Epochs.** A solve starts at every event (an order arrives, a robot drops
 an order off and becomes free) and every ``epoch`` steps, when the solver is
@@ -667,9 +695,10 @@ def _read_trace(path: Path) -> pd.DataFrame:
 
 
 class MilpDispatcher:
-    """Rolling-horizon routes by CP-SAT, with the solve latency in the loop (seed 000).
+    """Rolling-horizon routes by exact optimisation, with the solve latency in the loop (seed 000).
 
-    At each decision epoch a CP-SAT model assigns robots routes of up to
+    At each decision epoch a model (solved exactly by enumeration within the
+    size gate, by CP-SAT above it; see ``solver``) assigns robots routes of up to
     ``k`` waiting orders over ``horizon`` steps, maximising orders dropped
     off within the horizon and then minimising travel (see the module
     docstring). The plan computed at ``t`` takes effect at ``t + latency``;
