@@ -57,6 +57,7 @@ __all__ = [
     "first_line",
     "read_npz",
     "read_torch",
+    "read_torch_arrays",
     "scenario_of",
     "sha256_file",
     "sidecar_path",
@@ -320,6 +321,134 @@ def read_torch(path: str | Path) -> tuple[Any, Provenance | None]:
             f"{p}: not a readable whsim model file (torch: {first_line(exc)})"
         ) from None
     return data, prov
+
+
+def read_torch_arrays(path: str | Path) -> tuple[Any, Provenance | None]:
+    """:func:`read_torch`, with every tensor as a numpy array, and without torch
+    when the file holds only plain data and CPU tensors.
+
+    A torch model file is a zip archive of a pickle and raw storages. For a
+    file of builtins, dicts and dense tensors (what ``torch.save`` writes for
+    a ddqn model) :func:`_load_plain` reads it with a restricted unpickler
+    that admits only those classes (as ``weights_only=True`` does), so that a
+    dispatcher running a trained model needs neither torch's 1.5-4 s import
+    nor torch installed (the core installs without it). Anything else in the
+    pickle falls back to :func:`read_torch` (torch raises the one-line error).
+
+    Raises:
+        ModelFileError: As :func:`read_torch`; and when torch is needed but
+            not installed.
+    """
+    p = Path(path)
+    if not zipfile.is_zipfile(p):
+        raise ModelFileError(f"{p}: not a readable torch model file (not a zip archive)")
+    prov = verify(p)
+    try:
+        return _load_plain(p), prov
+    except _NotPlain as exc:
+        try:
+            import torch  # noqa: F401 - only to say plainly that it is missing
+        except ImportError:
+            raise ModelFileError(
+                f"{p}: reading this file needs PyTorch ({exc}); install the learn "
+                "extra: pip install 'whsim[learn]'"
+            ) from None
+    data, _ = read_torch(p)
+    return _tensors_to_numpy(data), prov
+
+
+class _NotPlain(Exception):
+    """The archive holds something :func:`_load_plain` does not read."""
+
+
+# torch.save's storage classes (by name in the pickle) and their numpy types.
+_STORAGE_DTYPES = {
+    "FloatStorage": "f4",
+    "DoubleStorage": "f8",
+    "HalfStorage": "f2",
+    "LongStorage": "i8",
+    "IntStorage": "i4",
+    "ShortStorage": "i2",
+    "CharStorage": "i1",
+    "ByteStorage": "u1",
+    "BoolStorage": "?",
+}
+
+
+@dataclass(frozen=True)
+class _StorageType:
+    dtype: str
+
+
+def _rebuild_tensor(storage, offset, size, stride, requires_grad, hooks, metadata=None):
+    """``torch._utils._rebuild_tensor_v2`` for a dense tensor: a numpy copy."""
+    import numpy as np
+
+    if hooks or metadata:
+        raise _NotPlain("tensor hooks or metadata")
+    itemsize = storage.dtype.itemsize
+    view = np.lib.stride_tricks.as_strided(
+        storage[offset:], shape=tuple(size), strides=tuple(s * itemsize for s in stride)
+    )
+    return np.array(view)
+
+
+def _load_plain(path: Path) -> Any:
+    """Unpickle a torch zip archive into builtins and numpy arrays, or raise _NotPlain."""
+    import collections
+    import pickle
+
+    import numpy as np
+
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+        pkl = [n for n in names if n.endswith("/data.pkl")]
+        if len(pkl) != 1:
+            raise _NotPlain("no single data.pkl")
+        prefix = pkl[0][: -len("data.pkl")]
+        order = prefix + "byteorder"
+        if order in names and zf.read(order).strip() not in (b"little", b""):
+            raise _NotPlain("big-endian storages")
+        storages: dict[str, np.ndarray] = {}
+
+        class Plain(pickle.Unpickler):
+            def find_class(self, module: str, name: str) -> Any:
+                if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+                    return _rebuild_tensor
+                if module == "torch" and name in _STORAGE_DTYPES:
+                    return _StorageType(_STORAGE_DTYPES[name])
+                if (module, name) == ("collections", "OrderedDict"):
+                    return collections.OrderedDict
+                raise _NotPlain(f"{module}.{name}")
+
+            def persistent_load(self, pid: Any) -> Any:
+                if not (isinstance(pid, tuple) and len(pid) == 5 and pid[0] == "storage"):
+                    raise _NotPlain(f"persistent id {pid!r}")
+                _, kind, key, location, _numel = pid
+                if not isinstance(kind, _StorageType) or not str(location).startswith("cpu"):
+                    raise _NotPlain(f"storage {kind!r} on {location!r}")
+                if key not in storages:
+                    raw = zf.read(f"{prefix}data/{key}")
+                    storages[key] = np.frombuffer(raw, dtype=np.dtype(kind.dtype).newbyteorder("<"))
+                return storages[key]
+
+        try:
+            return Plain(zf.open(pkl[0])).load()
+        except _NotPlain:
+            raise
+        except Exception as exc:  # a corrupt pickle: let torch say what it is
+            raise _NotPlain(first_line(exc)) from None
+
+
+def _tensors_to_numpy(data: Any) -> Any:
+    """``data`` with every torch tensor replaced by a numpy copy."""
+    if isinstance(data, dict):
+        return {k: _tensors_to_numpy(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return type(data)(_tensors_to_numpy(v) for v in data)
+    if hasattr(data, "detach") and hasattr(data, "numpy"):
+        return data.detach().cpu().numpy()
+    return data
 
 
 def read_npz(path: str | Path) -> tuple[dict[str, Any], Provenance | None]:

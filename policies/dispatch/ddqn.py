@@ -236,7 +236,7 @@ class QModel:
                 f"{p}: ddqn model file not found; train one with "
                 "`whsim train SCENARIO --method assign --out DIR`"
             )
-        data, prov = modelfile.read_torch(p)
+        data, prov = modelfile.read_torch_arrays(p)  # no torch import for a plain file
         if not isinstance(data, dict) or data.get("format") != FORMAT:
             got = data.get("format") if isinstance(data, dict) else type(data).__name__
             raise ModelFileError(f"{p}: format must be {FORMAT!r}, got {got!r}")
@@ -252,7 +252,7 @@ class QModel:
             )
         try:
             config = AssignConfig(**data["config"])
-            weights = [w.detach().cpu().numpy() for w in data["weights"]]
+            weights = [np.asarray(w) for w in data["weights"]]
             h = config.hidden
             shapes = [(N_FEATURES, h), (h,), (h, h), (h,), (h, 1), (1,)]
             if [tuple(w.shape) for w in weights] != shapes:

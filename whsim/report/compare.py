@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy.special import stdtrit  # the t quantile (scipy.stats.t.ppf, without its import)
 
 from whsim.atomic import (
     FolderLock,
@@ -389,7 +389,7 @@ def compare_charts(
         mean = float(v.mean()) if len(v) else math.nan
         low = high = math.nan
         if len(v) > 1:
-            half = float(stats.t.ppf(0.5 + confidence / 2, len(v) - 1)) * float(v.std(ddof=1))
+            half = float(stdtrit(len(v) - 1, 0.5 + confidence / 2)) * float(v.std(ddof=1))
             low, high = mean - half / math.sqrt(len(v)), mean + half / math.sqrt(len(v))
         rows.append(Interval(run.label, mean, low, high))
     out = {

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import matplotlib as mpl
 import numpy as np
 from matplotlib.figure import Figure
-from scipy import stats
+from scipy.special import stdtrit  # the t quantile (scipy.stats.t.ppf, without its import)
 
 if TYPE_CHECKING:
     from whsim.layout import Layout
@@ -224,7 +224,7 @@ def compare_bars_png(runs: Sequence[RunResult], confidence: float = 0.95) -> byt
         v = np.array([d.order_counts()["fulfilled"] for d in run.days], dtype=float)
         means.append(float(v.mean()) if len(v) else 0.0)
         if len(v) > 1:
-            q = float(stats.t.ppf(0.5 + confidence / 2, len(v) - 1))
+            q = float(stdtrit(len(v) - 1, 0.5 + confidence / 2))
             errs.append(q * float(v.std(ddof=1)) / math.sqrt(len(v)))
         else:
             errs.append(0.0)

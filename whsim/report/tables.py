@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import pandas as pd
-from scipy import stats
+from scipy.special import stdtrit  # the t quantile (scipy.stats.t.ppf, without its import)
 
 from whsim.metrics import SUMMARY_COLUMNS
 
@@ -165,7 +165,7 @@ def paired_difference(
     mean = float(diff.mean()) if n else nan
     std = float(diff.std(ddof=1)) if n > 1 else nan
     if n > 1:
-        half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
+        half = float(stdtrit(n - 1, 0.5 + confidence / 2)) * std / math.sqrt(n)
         low, high = mean - half, mean + half
     else:
         low = high = nan
