@@ -71,3 +71,18 @@ def test_cnn_body_keeps_autograd() -> None:
     ref = copy.deepcopy(agent)
     batch = agent.buffer.sample(8)
     assert agent.train_step(batch) == ref.train_step_autograd(batch)
+
+
+@pytest.mark.parametrize("heads", [[5, 5], [5, 5, 5], [3, 4], [25]])
+def test_double_dqn_targets_one_call_equals_per_head(heads: list[int]) -> None:
+    from policies.learning.branching import double_dqn_targets
+
+    gen = torch.Generator().manual_seed(0)
+    online = torch.randint(0, 3, (32, sum(heads)), generator=gen).float()  # many ties
+    target = torch.randn(32, sum(heads), generator=gen)
+    rewards, done = torch.randn(32, generator=gen), torch.rand(32, generator=gen) < 0.2
+    split = [list(torch.split(q, heads, dim=1)) for q in (online, target)]
+    apart = [[h.clone() for h in qs] for qs in split]  # not views of one tensor: per head
+    got = double_dqn_targets(split[0], split[1], rewards, done, 0.99)
+    want = double_dqn_targets(apart[0], apart[1], rewards, done, 0.99)
+    assert got.shape == (32, len(heads)) and torch.equal(got, want)

@@ -11,7 +11,12 @@
   after every ``--checkpoint-every`` steps, at the end, and on Ctrl-C (exit
   130) when it falls between episodes (else the last one stays). ``--resume``
   continues from it up to ``--steps``, bit for bit: same weights and same
-  ``log.csv`` as a run never stopped (see :func:`train_superagent`);
+  ``log.csv`` as a run never stopped (see :func:`train_superagent`). The
+  replay buffer's rows live beside it in ``checkpoint.replay/``, chunk files
+  named by their content, of which a checkpoint rewrites only those with
+  slots added since the last one (a few MB instead of the whole ~124 MB
+  buffer; :class:`~policies.learning.replay.ReplayChunkFiles`): copy or move
+  the two together;
 * ``log.csv``: :class:`~policies.learning.logger.TrainLogger`-style rows
   (``kind`` step / episode / eval; TensorBoard under ``DIR/tb`` when
   installed); ``--resume`` appends to it;

@@ -37,7 +37,11 @@ dicts. A checkpoint adds what resuming needs to continue bit for bit: the
 optimiser, the step and update counters, the last loss and mean Q (logged), the
 exploration, replay and torch random states and the replay buffer itself
 (``replay``: its stored rows as tensors, size and write position; see
-:meth:`~policies.learning.replay.ReplayBuffer.state`). A missing, corrupt or
+:meth:`~policies.learning.replay.ReplayBuffer.state`), or, for ``whsim
+train``'s checkpoints, in place of the rows a ``replay_chunks`` reference to
+chunk files beside the checkpoint
+(:class:`~policies.learning.replay.ReplayChunkFiles`), which :meth:`SuperAgent.read`
+joins back. A missing, corrupt or
 incompatible file raises :class:`~whsim.errors.ModelFileError` naming the path.
 """
 
@@ -166,12 +170,40 @@ def double_dqn_targets(
     network evaluates; ties to the lowest index).
     """
     not_done = 1.0 - terminated.float()
-    cols = []
-    for qo, qt in zip(online_next, target_next, strict=True):
-        a_star = qo.argmax(dim=1, keepdim=True)
-        cols.append(qt.gather(1, a_star).squeeze(1))
-    q_next = torch.stack(cols, dim=1)
+    widths = {q.shape[1] for q in online_next}
+    if len(online_next) > 1 and len(widths) == 1 and _adjacent(online_next, target_next):
+        # Heads of one width side by side in one output (the split methods):
+        # every head's argmax and gather in one call each, the same values.
+        b, n = online_next[0].shape[0], len(online_next)
+        qo = online_next[0].as_strided((b, n, widths.pop()), _head_strides(online_next[0]))
+        qt = target_next[0].as_strided(qo.shape, _head_strides(target_next[0]))
+        q_next = qt.gather(2, qo.argmax(dim=2, keepdim=True)).squeeze(2)
+    else:
+        cols = []
+        for qo, qt in zip(online_next, target_next, strict=True):
+            a_star = qo.argmax(dim=1, keepdim=True)
+            cols.append(qt.gather(1, a_star).squeeze(1))
+        q_next = torch.stack(cols, dim=1)
     return rewards.unsqueeze(1) + gamma * not_done.unsqueeze(1) * q_next
+
+
+def _head_strides(q: torch.Tensor) -> tuple[int, int, int]:
+    """Strides ``(row, head, action)`` of equal heads cut from one row-major output."""
+    return (q.stride(0), q.shape[1] * q.stride(1), q.stride(1))
+
+
+def _adjacent(*groups: Sequence[torch.Tensor]) -> bool:
+    """Each group's heads are consecutive column blocks of one tensor (``split``'s views)."""
+    for heads in groups:
+        first = heads[0]
+        for k, q in enumerate(heads):
+            if (
+                q.untyped_storage().data_ptr() != first.untyped_storage().data_ptr()
+                or q.stride() != first.stride()
+                or q.storage_offset() != first.storage_offset() + k * q.shape[1] * q.stride(1)
+            ):
+                return False
+    return True
 
 
 _MEAN = 1
@@ -508,8 +540,13 @@ class SuperAgent:
                 layer.bias.grad = grad.sum(0)
                 if k:
                     grad = torch.ops.aten.threshold_backward(grad.mm(layer.weight), x, 0)
-        if cfg.max_grad_norm is not None:
-            nn.utils.clip_grad_norm_(self.online.parameters(), cfg.max_grad_norm)
+            if cfg.max_grad_norm is not None:
+                # clip_grad_norm_'s CPU foreach path, op for op, without its grouping.
+                grads = [p.grad for p in self.online.parameters()]
+                norms = torch._foreach_norm(grads, 2.0)
+                total = torch.linalg.vector_norm(torch.stack(norms), 2.0)
+                coef = torch.clamp(float(cfg.max_grad_norm) / (total + 1e-6), max=1.0)
+                torch._foreach_mul_(grads, coef)
         _fused_adam_step(self.optimizer)
         self.num_updates += 1
         self.last_loss = float(loss.item())
