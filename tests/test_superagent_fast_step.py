@@ -86,3 +86,20 @@ def test_double_dqn_targets_one_call_equals_per_head(heads: list[int]) -> None:
     got = double_dqn_targets(split[0], split[1], rewards, done, 0.99)
     want = double_dqn_targets(apart[0], apart[1], rewards, done, 0.99)
     assert got.shape == (32, len(heads)) and torch.equal(got, want)
+
+
+@pytest.mark.parametrize("heads", [[5, 5], [5, 5, 5], [25], [3, 4]])
+def test_greedy_equals_the_per_head_argmax(heads: list[int]) -> None:
+    agent = SuperAgent((12,), heads, replace(SUPERAGENT_CONFIG, hidden=(16,)))
+    with torch.no_grad():  # head 0's actions 1 and 3 tie: the first wins
+        agent.online.out.weight[3] = agent.online.out.weight[1]
+        agent.online.out.bias[3] = agent.online.out.bias[1]
+    rng = np.random.default_rng(0)
+    weights = agent.numpy_policy()
+    for _ in range(50):
+        obs = (rng.random(12) < 0.3).astype(np.float32)
+        want = np.array([int(np.argmax(q)) for q in agent.q_values(obs)])
+        np.testing.assert_array_equal(agent.greedy(obs), want)
+        got = agent.greedy_numpy(obs, weights)
+        assert got.dtype == np.int64 and got.shape == (len(heads),)
+        np.testing.assert_array_equal(got, want)

@@ -366,12 +366,19 @@ class SuperAgent:
 
     def _greedy_mlp(self, z: np.ndarray, weights: Any) -> np.ndarray:
         """Per-head argmax of the MLP ``weights`` (``(W.T, b)`` pairs) at input ``z``."""
+        last = len(weights) - 1
         for k, (w, b) in enumerate(weights):
-            z = z @ w + b
-            if k < len(weights) - 1:
+            z = z @ w
+            z += b  # in place: the same sum as ``z @ w + b``, one temporary fewer
+            if k < last:
                 np.maximum(z, 0.0, out=z)
+        heads = self.heads
+        if len(heads) > 1 and min(heads) == max(heads):
+            # Equal heads (the split methods): one argmax call over a (heads, width)
+            # view; both take the first maximum, so the same actions.
+            return z.reshape(len(heads), heads[0]).argmax(axis=1).astype(np.int64, copy=False)
         out, start = [], 0
-        for h in self.heads:
+        for h in heads:
             out.append(int(np.argmax(z[start : start + h])))
             start += h
         return np.array(out, dtype=np.int64)
