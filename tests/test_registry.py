@@ -100,7 +100,7 @@ def test_scenario_params_follow_a_dispatcher_that_accepts_them():
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("kind", "spec"),
-    [("dispatcher", "ddqn"), ("dispatcher", "ddqn-m1:model=MODEL"), ("navigator", "dqn")],
+    [("dispatcher", "ddqn-m1:model=MODEL"), ("navigator", "dqn")],
 )
 def test_learned_policy_without_torch_is_a_clear_error(tmp_path, kind, spec) -> None:
     """On the core install (no torch), a learned policy names the extra to install.
@@ -124,3 +124,24 @@ def test_learned_policy_without_torch_is_a_clear_error(tmp_path, kind, spec) -> 
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "needs torch" in done.stdout and "pip install whsim[learn]" in done.stdout
+
+
+@pytest.mark.slow
+def test_ddqn_runs_a_day_on_the_core_install() -> None:
+    """The ddqn dispatcher reads its model without torch, so it runs on the core install.
+
+    A fresh interpreter in which ``import torch`` fails stands in for the core install.
+    """
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; sys.modules['torch'] = None\n"
+        "from whsim.engine import simulate_day\n"
+        "from whsim.scenario import load_scenario\n"
+        "day = simulate_day(load_scenario('seed-replica', horizon=600), 1, 'ddqn')\n"
+        "print(int(day.fulfilled.sum()))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout.split()[-1]) > 0

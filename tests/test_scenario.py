@@ -71,8 +71,8 @@ def problems_of(tmp_path: Path, text: str, monkeypatch: pytest.MonkeyPatch) -> l
 def registry(monkeypatch: pytest.MonkeyPatch) -> None:
     """A stand-in policy registry, so name checks do not depend on the policies."""
     fake = types.ModuleType("policies.base")
-    fake.available_dispatchers = lambda: {"asnas": "", "asnas-swap": "", "random": ""}
-    fake.available_navigators = lambda: {"shortest-path": ""}
+    fake.dispatcher_names = lambda: ["asnas", "asnas-swap", "random"]
+    fake.navigator_names = lambda: ["shortest-path"]
     monkeypatch.setitem(sys.modules, "policies.base", fake)
 
 

@@ -379,13 +379,15 @@ def _demand_problems(sc: Any, layout: Layout) -> list[Problem]:
 def _policy_problems(sc: Any) -> list[Problem]:
     """Dispatcher and navigator names the policy registry does not know."""
     try:
-        from policies.base import available_dispatchers, available_navigators
+        # Names only: listing descriptions would import every policy module
+        # (torch, scipy.stats: seconds) to check one name.
+        from policies.base import dispatcher_names, navigator_names
     except ImportError:  # the registry is optional for reading scenarios
         return []
     problems: list[Problem] = []
     for field, kind, registry in (
-        ("dispatch", "dispatcher", available_dispatchers),
-        ("navigation", "navigator", available_navigators),
+        ("dispatch", "dispatcher", dispatcher_names),
+        ("navigation", "navigator", navigator_names),
     ):
         name, known = getattr(sc, field).name, registry()
         if name not in known:
