@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,9 +27,9 @@ from policies.dispatch.milp import (
 )
 from whsim.engine import simulate_day
 from whsim.errors import PolicyParamError
-from whsim.layout import UNREACHABLE
+from whsim.layout import UNREACHABLE, Layout
 from whsim.scenario import load_scenario
-from whsim.world import World
+from whsim.world import NO_ORDER, World
 
 U = UNREACHABLE
 
@@ -278,8 +279,11 @@ def test_the_compiled_kernel_equals_its_python_reference():
                 args = (inst.first_time, inst.first_travel, inst.succ, inst.ret, k, inst.horizon)
                 a = np.zeros((robots, max(min(k, n), 1)), dtype=np.int64)
                 b = a.copy()
-                assert milp_kernels.exact_routes(*args, a) == python(*args, b)
-                assert np.array_equal(a, b)
+                fa, fb = np.ones(3, dtype=np.int64), np.zeros(3, dtype=np.int64)
+                assert milp_kernels.exact_routes(*args, a, fa) == python(*args, b, fb)
+                assert np.array_equal(a, b) and np.array_equal(fa, fb)
+                routes = [[c for c in row if c >= 0] for row in a.tolist()]
+                assert fa.tolist() == list(route_figures(inst, routes))
 
 
 def test_the_work_bound_and_route_count():
@@ -288,3 +292,45 @@ def test_the_work_bound_and_route_count():
     # Seed-replica's largest model (2 robots, 12 orders, k = 3) is well inside.
     assert exact_fits(2, 12, 3)
     assert milp_kernels.exact_work(2, 12, 3) < milp.EXACT_MAX_WORK // 100
+
+
+def fake_view(rng: np.random.Generator, layout, robots: int, n_orders: int) -> SimpleNamespace:
+    """A stand-in view: random robots (some loaded, some unavailable) and waiting orders."""
+    cells = rng.choice(layout.n_cells, size=n_orders, replace=n_orders > layout.n_cells)
+    load = np.where(rng.random(robots) < 0.4, rng.integers(0, 99, size=robots), NO_ORDER)
+    available = rng.random(robots) < 0.8
+    return SimpleNamespace(
+        layout=layout,
+        n_robots=robots,
+        robot_cell=rng.integers(0, layout.n_cells, size=robots),
+        robot_load=load.astype(np.int64),
+        available=available,
+        n_unavailable=int(np.count_nonzero(~available)),
+        order_cell=cells.astype(np.int64),
+    )
+
+
+@pytest.mark.skipif(not milp_kernels.COMPILED, reason="numba not installed")
+@pytest.mark.parametrize("grid", ["seed", "E.#...\n..#..E\n......"])
+def test_the_compiled_build_equals_the_numpy_build(seed_layout, grid):
+    layout = seed_layout if grid == "seed" else Layout.from_ascii(grid)
+    rng = np.random.default_rng(4)
+    for robots, n_orders, k in [
+        (2, 3, 3),
+        (2, 12, 3),
+        (2, 13, 3),
+        (3, 7, 1),
+        (1, 0, 2),
+        (4, 30, 2),
+    ]:
+        for _ in range(5):
+            view = fake_view(rng, layout, robots, n_orders)
+            waiting = np.sort(
+                rng.choice(n_orders, size=rng.integers(0, n_orders + 1), replace=False)
+            )
+            a, oa = build_instance(view, waiting, k, 50)
+            b, ob = build_instance(view, waiting, k, 50, compiled=False)
+            assert np.array_equal(oa, ob) and (a.k, a.horizon) == (b.k, b.horizon)
+            for name in ("first_time", "first_travel", "succ", "ret"):
+                x, y = getattr(a, name), getattr(b, name)
+                assert x.dtype == y.dtype == np.int64 and np.array_equal(x, y), name

@@ -131,6 +131,7 @@ replays exactly. Every solve is recorded in the day's ``latency_trace``.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import queue
@@ -309,7 +310,7 @@ def candidate_orders(cost: np.ndarray, ret: np.ndarray, k: int) -> np.ndarray:
 
 
 def build_instance(
-    view: WorldView, orders: np.ndarray, k: int, horizon: int
+    view: WorldView, orders: np.ndarray, k: int, horizon: int, *, compiled: bool = True
 ) -> tuple[Instance, np.ndarray]:
     """The model data for the current state, and the order ids of its columns.
 
@@ -318,8 +319,29 @@ def build_instance(
         orders: Waiting order ids (ascending).
         k: Orders per route at most.
         horizon: Steps within which a drop-off counts.
+        compiled: Where the floor has an all-pairs table and every waiting
+            order enters the model (at most ``2 * k * robots`` of them), build
+            it in one compiled call
+            (:func:`~policies.dispatch.milp_kernels.build_kernel`); the
+            numpy path below is its reference (the same arrays, tested).
     """
     layout = view.layout
+    if compiled and _kernels.COMPILED and layout.all_pairs is not None:
+        first, travel, succ, ret, cols = _kernels.build_kernel(
+            layout.all_pairs,
+            np.asarray(orders, dtype=np.int64),
+            view.order_cell,
+            view.robot_cell,
+            view.robot_load,
+            view.available,
+            layout.nearest_entrance,
+            layout.entrance_distance,
+            2 * int(k) * view.n_robots,
+        )
+        if len(cols) == 0 or cols[0] >= 0:
+            return Instance(first, travel, succ, ret, int(k), int(horizon)), np.asarray(orders)[
+                cols
+            ]
     cost = assignment_costs(view, orders, chaining=True)
     cells = view.order_cell[orders]
     ret = layout.entrance_distance[cells].astype(np.int64)
@@ -349,10 +371,11 @@ def exact_fits(n_robots: int, n: int, k: int, neighbours: int = NEIGHBOURS) -> b
     :data:`EXACT_MAX_WORK`.
     """
     return (
-        n <= EXACT_MAX_ORDERS
-        and n <= neighbours
-        and _kernels.exact_work(n_robots, n, k) <= EXACT_MAX_WORK
+        n <= EXACT_MAX_ORDERS and n <= neighbours and _exact_work(n_robots, n, k) <= EXACT_MAX_WORK
     )
+
+
+_exact_work = functools.lru_cache(maxsize=4096)(_kernels.exact_work)
 
 
 def solve_exact(inst: Instance) -> Solution:
@@ -375,6 +398,7 @@ def solve_exact(inst: Instance) -> Solution:
         )
     k = max(int(inst.k), 1)
     out = np.empty((n_robots, min(k, n)), dtype=np.int64)
+    figures = np.empty(3, dtype=np.int64)
     value = _kernels.exact_routes(
         _int64(inst.first_time),
         _int64(inst.first_travel),
@@ -383,9 +407,10 @@ def solve_exact(inst: Instance) -> Solution:
         k,
         int(inst.horizon),
         out,
+        figures,
     )
     routes = [[c for c in row if c >= 0] for row in out.tolist()]
-    on_time, busy, travel = route_figures(inst, routes)
+    on_time, busy, travel = figures.tolist()  # route_figures' (tested)
     return Solution(routes, on_time, busy, travel, "OPTIMAL", float(value), EXACT)
 
 

@@ -47,7 +47,7 @@ import numpy as np
 
 from whsim.layout import UNREACHABLE
 
-__all__ = ["COMPILED", "exact_routes", "exact_work", "route_count"]
+__all__ = ["COMPILED", "build_kernel", "exact_routes", "exact_work", "route_count"]
 
 _U = np.int64(UNREACHABLE)
 _NEG = np.int64(-(2**62))  # no route over this order set
@@ -71,7 +71,7 @@ def exact_work(n_robots: int, n: int, k: int) -> int:
     return 2 * n_robots * route_count(n, k) + (n << n) + middle * (sets << n)
 
 
-def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
+def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes, figures):
     """The optimal plan under the tie rule (module docstring); its objective.
 
     Args:
@@ -83,6 +83,8 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
         horizon: Steps within which a drop-off counts.
         routes: ``(R, k)`` int64, written with each robot's route (columns,
             first to last, then -1).
+        figures: ``(3,)`` int64, written with the plan's ``on_time``,
+            ``busy`` and ``travel``.
 
     Returns:
         The objective ``W1 * on_time + W2 * busy - travel`` with the CP-SAT
@@ -95,6 +97,8 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
     for r in range(n_robots):
         for p in range(routes.shape[1]):
             routes[r, p] = -1
+    for p in range(3):
+        figures[p] = 0
     if n == 0 or n_robots == 0:
         return np.int64(0)
     # The CP-SAT model's weights (every finite arc is in its graph here).
@@ -121,6 +125,8 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
     route_len = np.empty((n_robots, cap), dtype=np.int64)
     route_mask = np.empty((n_robots, cap), dtype=np.int64)
     route_val = np.empty((n_robots, cap), dtype=np.int64)
+    route_on = np.empty((n_robots, cap), dtype=np.int64)
+    route_tr = np.empty((n_robots, cap), dtype=np.int64)
     count = np.zeros(n_robots, dtype=np.int64)
     n_sets = 1 << n
     best = np.full((n_robots, n_sets), _NEG, dtype=np.int64)
@@ -168,6 +174,8 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
             route_mask[r, c] = mask
             val = w1 * on + w2 - tr
             route_val[r, c] = val
+            route_on[r, c] = on
+            route_tr[r, c] = tr
             if val > best[r, mask]:
                 best[r, mask] = val
             c += 1
@@ -225,7 +233,74 @@ def exact_routes(first_time, first_travel, succ, ret, k, horizon, routes):
                 routes[r, p] = route_cols[r, pick, p]
             total += route_val[r, pick]
             avail ^= route_mask[r, pick]
+            figures[0] += route_on[r, pick]
+            figures[1] += 1
+            figures[2] += route_tr[r, pick]
     return total
+
+
+def build_kernel(
+    all_pairs,
+    orders,
+    order_cell,
+    robot_cell,
+    robot_load,
+    available,
+    nearest_entrance,
+    entrance_distance,
+    cap,
+):
+    """:func:`~policies.dispatch.milp.build_instance`'s arrays, from an all-pairs table.
+
+    The same data as the numpy path (costs with chaining, as
+    :func:`~policies.dispatch.asnas.assignment_costs`), for the case where
+    no more than ``cap`` (``2 * k * robots``) waiting orders can reach an
+    entrance, so that every one of them enters the model.
+
+    Returns:
+        ``(first_time, first_travel, succ, ret, columns)``, int64, or five
+        empty arrays and ``columns`` of length one holding -1 when more
+        than ``cap`` orders qualify (the numpy path's candidate choice).
+    """
+    n_all = orders.shape[0]
+    n_robots = robot_cell.shape[0]
+    keep = np.empty(n_all, dtype=np.int64)
+    m = 0
+    for q in range(n_all):
+        if np.int64(entrance_distance[order_cell[orders[q]]]) < _U:
+            keep[m] = q
+            m += 1
+    if m > cap:
+        none = np.empty((0, 0), dtype=np.int64)
+        return none, none, none, np.empty(0, dtype=np.int64), np.full(1, -1, dtype=np.int64)
+    cols = keep[:m].copy()
+    cells = np.empty(m, dtype=np.int64)
+    ret = np.empty(m, dtype=np.int64)
+    for j in range(m):
+        cells[j] = order_cell[orders[cols[j]]]
+        ret[j] = entrance_distance[cells[j]]
+    first_time = np.empty((n_robots, m), dtype=np.int64)
+    first_travel = np.empty((n_robots, m), dtype=np.int64)
+    for r in range(n_robots):
+        c = robot_cell[r]
+        loaded = robot_load[r] != -1
+        sunk = np.int64(entrance_distance[c]) if loaded else np.int64(0)
+        via = nearest_entrance[c]
+        for j in range(m):
+            if not available[r]:
+                t = _U
+            elif loaded:
+                t = np.int64(entrance_distance[c]) + np.int64(all_pairs[via, cells[j]])
+            else:
+                t = np.int64(all_pairs[c, cells[j]])
+            first_time[r, j] = t
+            first_travel[r, j] = t - sunk if t < _U else _U
+    succ = np.empty((m, m), dtype=np.int64)
+    for i in range(m):
+        e = nearest_entrance[cells[i]]
+        for j in range(m):
+            succ[i, j] = _U if i == j else np.int64(all_pairs[e, cells[j]])
+    return first_time, first_travel, succ, ret, cols
 
 
 COMPILED = False
@@ -233,6 +308,7 @@ try:  # compiled: a seed-replica day runs some 3,400 solves
     from numba import njit
 
     exact_routes = njit(cache=True)(exact_routes)
+    build_kernel = njit(cache=True)(build_kernel)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
