@@ -823,6 +823,7 @@ class MilpDispatcher:
         self._prev_load: list[int] = [NO_ORDER] * n_robots
         self._prev_available: list[bool] = [True] * n_robots
         self._rows: list[dict[str, Any]] = []
+        self._out: np.ndarray | None = None  # the last answer, while plan, loads, availability hold
 
     # ------------------------------------------------------------- protocol
     def reset(self, view: WorldView, rng: np.random.Generator, context: PolicyContext) -> None:
@@ -862,13 +863,16 @@ class MilpDispatcher:
             picked = True  # computed some ticks ago: orders may have been picked up since
         if picked:
             self._plan = self._clean(view, self._plan)
+            self._out = None
         due = self._dirty or (self.epoch > 0 and now >= self._last_solve + self.epoch)
         if self._pending is None and due:
             if view.n_waiting == 0:
                 self._dirty = False  # nothing to plan; the next arrival is an event
             else:
                 self._solve(view, now, view.waiting_orders())
-        return self._first_orders(load)
+        if self._out is None:
+            self._out = self._first_orders(load)
+        return self._out.copy()
 
     def day_report(self) -> dict[str, Any]:
         """Solvers run, solve counts (summary) and solve times (timing); the latency trace.
@@ -930,6 +934,7 @@ class MilpDispatcher:
         if available != self._prev_available:
             self._dirty = True
             self._prev_available = available
+            self._out = None
 
     @staticmethod
     def _clean(view: WorldView, plan: Plan) -> Plan:
@@ -1003,5 +1008,6 @@ class MilpDispatcher:
             return  # no plan found in the time limit: keep the current one
         if steps == 0:
             self._plan = plan
+            self._out = None
         else:
             self._pending = _Pending(now, now + steps, plan)
