@@ -14,7 +14,12 @@ joint 25-action output, which Stable-Baselines3's DQN can also train):
 The learning rates are measured after ``learning_starts`` (so they include
 gradient steps). Figures, not assertions.
 
-Run: ``python benchmarks/bench_train.py [--steps N] [--method m1..m5]``.
+``--checkpoint`` also times ``whsim train``'s checkpoint with the replay buffer
+full (100,000 slots): the whole buffer inline in ``checkpoint.pt`` (as before
+the chunk files) against the chunk files rewritten after one
+``--checkpoint-every`` interval (10,000 new transitions).
+
+Run: ``python benchmarks/bench_train.py [--steps N] [--method m1..m5] [--checkpoint]``.
 """
 
 from __future__ import annotations
@@ -101,10 +106,60 @@ def sb3(steps: int) -> float:
     return steps / (time.perf_counter() - clock.t0)
 
 
+def checkpoint_cost(method: str, interval: int = 10_000) -> None:
+    """Seconds and MB of one checkpoint with a full buffer: inline, then chunk files."""
+    import tempfile
+    from pathlib import Path
+
+    from policies.learning.replay import ReplayChunkFiles
+    from whsim.atomic import atomic_write_bytes
+
+    env = DispatchEnv(SCENARIO, method, episode_steps=EPISODE)
+    heads = [5] * env.n_robots if method != "m4" else [5**env.n_robots]
+    agent = SuperAgent(env.observation_space.shape, heads, SUPERAGENT_CONFIG)
+    obs, _ = env.reset(seed=0)
+    seen = [obs]
+    for _ in range(2_000):  # real observations, recycled to fill the buffer
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
+        seen.append(obs)
+    rng = np.random.default_rng(0)
+
+    def add(n: int) -> None:
+        for i in rng.integers(0, len(seen) - 1, size=n):
+            agent.buffer.add(seen[i], [0] * len(heads), 0.0, seen[i + 1], False, False)
+
+    add(agent.buffer.capacity)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        t0 = time.perf_counter()
+        data = agent.to_bytes(checkpoint=True)
+        atomic_write_bytes(out / "inline.pt", data)
+        inline = time.perf_counter() - t0, len(data) / 1e6
+        files = ReplayChunkFiles(out / "checkpoint.replay")
+        agent.to_bytes(checkpoint=True, replay_files=files)  # the first: every chunk
+        files.commit()
+        before = set(files.folder.iterdir())
+        add(interval)
+        t0 = time.perf_counter()
+        data = agent.to_bytes(checkpoint=True, replay_files=files)
+        atomic_write_bytes(out / "checkpoint.pt", data)
+        files.commit()
+        chunked = time.perf_counter() - t0
+        written = len(set(files.folder.iterdir()) - before)
+    print(f"checkpoint, full buffer, inline:        {inline[0]:6.2f} s ({inline[1]:.0f} MB)")
+    print(
+        f"checkpoint after {interval:,} steps, chunks: {chunked:6.2f} s "
+        f"({written} of {-(-agent.buffer.capacity // files.chunk_slots)} chunk files rewritten)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="timed learning steps")
     parser.add_argument("--method", default="m4", help="method of our super-agent (m1..m5)")
+    parser.add_argument("--checkpoint", action="store_true", help="also time a checkpoint")
     args = parser.parse_args()
     torch.set_num_threads(1)
     np.random.seed(0)
@@ -118,6 +173,8 @@ def main() -> None:
     for name, rate in rates:
         minutes = 1_000_000 / rate / 60
         print(f"{name + ' + learning:':<38}{rate:>9,.0f} steps/s  (1M steps: {minutes:.1f} min)")
+    if args.checkpoint:
+        checkpoint_cost(args.method)
 
 
 if __name__ == "__main__":
