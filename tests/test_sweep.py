@@ -108,6 +108,38 @@ def test_process_pool_gives_the_serial_tables(scenario, serial_runs) -> None:
 
 
 @pytest.mark.slow
+def test_a_warm_pool_gives_the_serial_tables_sweep_after_sweep(scenario, serial_runs) -> None:
+    import multiprocessing
+
+    before = set(multiprocessing.active_children())  # a module's Dask cluster may run
+    with sweep.WarmPool(2) as pool:
+        first = run_sweep(scenario, PAIRS, pool=pool)
+        workers = set(multiprocessing.active_children()) - before
+        again = run_sweep(scenario, PAIRS[1:], pool=pool)  # new work, the same workers
+        assert set(multiprocessing.active_children()) - before == workers and len(workers) == 2
+    assert_same_runs(serial_runs, first)
+    assert_same_runs(serial_runs[1:], again)
+    _assert_ended(set(multiprocessing.active_children()) - before)  # ended on leaving
+
+
+@pytest.mark.slow
+def test_a_warm_pool_keeps_finished_days_on_ctrl_c_and_ends_its_workers(
+    scenario, serial_runs
+) -> None:
+    import multiprocessing
+
+    before = set(multiprocessing.active_children())
+    with pytest.raises(KeyboardInterrupt) as exc, sweep.WarmPool(2) as pool:
+        run_sweep(scenario, PAIRS, pool=pool, on_result=_interrupt_after(4))
+    partial = exc.value.result  # type: ignore[attr-defined]
+    assert sum(len(r.days) for r in partial) == 4
+    for run, full in zip(partial, serial_runs, strict=True):
+        for d in run.days:
+            assert_same_day(d, full.days[d.day - 1])
+    _assert_ended(set(multiprocessing.active_children()) - before)
+
+
+@pytest.mark.slow
 def test_dask_cluster_gives_the_serial_tables(scenario, serial_runs, cluster) -> None:
     runs = run_sweep(scenario, PAIRS, scheduler=cluster.scheduler_address)
     assert_same_runs(serial_runs, runs)
@@ -370,6 +402,24 @@ def test_cli_process_pool_writes_the_serial_files(tmp_path: Path, whsim_main, ca
             line,
         ), line
     assert err[6] == "seed-replica: all 6 days done; drawing the report"
+
+
+def test_cli_bad_input_ends_the_warm_pool(tmp_path: Path, whsim_main, capsys) -> None:
+    """compare boots its pool before loading the scenario; an error still exits 2, cleanly."""
+    import multiprocessing
+
+    before = set(multiprocessing.active_children())  # a module's Dask cluster may run
+    assert whsim_main("compare", "no-such-floor", "--policies", "asnas,asnas-swap") == 2
+    assert "unknown scenario" in capsys.readouterr().err
+    _assert_ended(set(multiprocessing.active_children()) - before)
+
+
+def _assert_ended(workers) -> None:
+    """Each worker process has exited (multiprocessing may list a killed worker a
+    moment longer when the pool's own thread reaped it first)."""
+    for proc in workers:
+        proc.join(timeout=5)
+        assert proc.exitcode is not None, proc
 
 
 def test_cli_run_prints_a_line_per_day(tmp_path: Path, whsim_main, capsys) -> None:

@@ -194,8 +194,9 @@ class DayResult:
         """
         o = self.orders
         lost = o["lost"].to_numpy(bool)
-        picked = o["pickup"].notna().to_numpy()
-        dropped = o["dropoff"].notna().to_numpy()
+        # numpy on the columns: pandas' notna per call costs more than the counts.
+        picked = ~np.isnan(o["pickup"].to_numpy(float))
+        dropped = ~np.isnan(o["dropoff"].to_numpy(float))
         return {
             "arrived": len(o),
             "fulfilled": int(dropped.sum()),
@@ -208,8 +209,11 @@ class DayResult:
         """The day's row of ``summary.csv`` (see :data:`SUMMARY_COLUMNS`)."""
         c = self.order_counts()
         o = self.orders
-        wait = (o["pickup"] - o["arrival"]).dropna().to_numpy()
-        lead = (o["dropoff"] - o["arrival"]).dropna().to_numpy()
+        arrival = o["arrival"].to_numpy(float)
+        wait = o["pickup"].to_numpy(float) - arrival
+        wait = wait[~np.isnan(wait)]
+        lead = o["dropoff"].to_numpy(float) - arrival
+        lead = lead[~np.isnan(lead)]
         robot_steps = self.robots * self.horizon
         row: dict[str, Any] = {
             "day": self.day,

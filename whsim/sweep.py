@@ -48,7 +48,15 @@ from whsim.metrics import DayResult, RunResult
 if TYPE_CHECKING:
     from whsim.scenario import Scenario
 
-__all__ = ["EXECUTORS", "Executor", "Pair", "check_pairs", "default_jobs", "run_sweep"]
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "Pair",
+    "WarmPool",
+    "check_pairs",
+    "default_jobs",
+    "run_sweep",
+]
 
 Executor = Literal["serial", "process", "dask"]
 """How a sweep runs its days."""
@@ -95,6 +103,7 @@ def run_sweep(
     jobs: int | None = None,
     scheduler: str | None = None,
     on_result: OnResult | None = None,
+    pool: WarmPool | None = None,
 ) -> list[RunResult]:
     """Simulate ``days`` days of ``scenario`` under each (dispatcher, navigator) pair.
 
@@ -113,6 +122,9 @@ def run_sweep(
         scheduler: A Dask scheduler address (``tcp://HOST:PORT``); implies ``dask``.
         on_result: Called in this process as ``on_result(pair_index, day_result)``
             as each day arrives (in completion order), e.g. to advance a progress bar.
+        pool: A :class:`WarmPool` started earlier: the process executor runs
+            on its workers (booted while the caller was busy) instead of
+            starting its own; its ``jobs`` replace ``jobs``.
 
     Returns:
         One :class:`~whsim.metrics.RunResult` per pair, in the order of ``pairs``,
@@ -153,6 +165,8 @@ def run_sweep(
     try:
         if executor == "serial":
             _run_serial(work, tasks, record)
+        elif executor == "process" and pool is not None:
+            pool.run(work, tasks, record)
         elif executor == "process":
             _run_processes(work, tasks, record, min(n_jobs, len(tasks)))
         else:
@@ -277,6 +291,24 @@ def _init_process(work: _Work) -> None:
     _WORKER_WORK = work
 
 
+def _init_warm_process() -> None:
+    """A :class:`WarmPool` worker's initializer: signals as :func:`_init_process`."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+_FILE_WORK: tuple[str, _Work] | None = None
+"""(path, work) of the sweep a :class:`WarmPool` worker is running."""
+
+
+def _file_task(path: str, task: _Task) -> DayResult:
+    global _FILE_WORK
+    if _FILE_WORK is None or _FILE_WORK[0] != path:
+        with open(path, "rb") as fh:
+            _FILE_WORK = (path, pickle.load(fh))
+    return _simulate_task(_FILE_WORK[1], task)
+
+
 def _process_task(task: _Task) -> DayResult:
     if _WORKER_WORK is None:  # pragma: no cover - the initializer always runs first
         raise RuntimeError("whsim.sweep worker started without its scenario")
@@ -298,24 +330,79 @@ def _run_processes(work: _Work, tasks: list[_Task], record, jobs: int) -> None:
     )
     ok = False
     try:
-        queue = _LongestFirst(tasks)
-        pending: dict[Future, _Task] = {}
-        while pending or queue:
-            # One day queued beyond the busy workers, so none waits on this loop.
-            while queue and len(pending) <= jobs:
-                task = queue.pop()
-                pending[pool.submit(_process_task, task)] = task
-            done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: (pending[f].day, pending[f].pair)):
-                task, result = pending.pop(future), future.result()
-                queue.took(task, result.wall_seconds)
-                record(task, result)
+        _feed(pool, jobs, tasks, record, lambda task: pool.submit(_process_task, task))
         ok = True
     finally:
         if ok:
             pool.shutdown(wait=True)
         else:
             _abort_pool(pool)
+
+
+def _feed(pool: ProcessPoolExecutor, jobs: int, tasks: list[_Task], record, submit) -> None:
+    """Keep ``jobs`` workers busy with ``tasks`` (longest first within a day); record each."""
+    queue = _LongestFirst(tasks)
+    pending: dict[Future, _Task] = {}
+    while pending or queue:
+        # One day queued beyond the busy workers, so none waits on this loop.
+        while queue and len(pending) <= jobs:
+            task = queue.pop()
+            pending[submit(task)] = task
+        done, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for future in sorted(done, key=lambda f: (pending[f].day, pending[f].pair)):
+            task, result = pending.pop(future), future.result()
+            queue.took(task, result.wall_seconds)
+            record(task, result)
+
+
+class WarmPool:
+    """A process pool started before its sweep's work exists, so that its
+    workers boot (a second or two of imports each) while the caller loads the
+    scenario and builds the policies.
+
+    ``whsim compare`` starts one as soon as its arguments say a pool will be
+    used, then hands it to :func:`run_sweep`. The work, known only then, goes
+    to the workers through a file in a private temporary folder (read once per
+    worker and sweep) instead of the pool's initializer. Results are those of
+    any executor (tested). Use it as a context manager: leaving it ends the
+    workers, at once if the sweep failed or was interrupted.
+
+    Args:
+        jobs: Worker processes.
+    """
+
+    def __init__(self, jobs: int) -> None:
+        self.jobs = int(jobs)
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.jobs,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_warm_process,
+        )
+        # The executor starts a worker per submission while none is idle:
+        # one no-op each boots them all now.
+        self._boot = [self._pool.submit(os.getpid) for _ in range(self.jobs)]
+        self._ok = False
+
+    def run(self, work: _Work, tasks: list[_Task], record) -> None:
+        """Run ``tasks`` of ``work`` on the pool (see :func:`run_sweep`)."""
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory(prefix="whsim-sweep-") as tmp:
+            path = str(Path(tmp) / "work.pickle")
+            Path(path).write_bytes(pickle.dumps(work, protocol=pickle.HIGHEST_PROTOCOL))
+            pool = self._pool
+            _feed(pool, self.jobs, tasks, record, lambda t: pool.submit(_file_task, path, t))
+        self._ok = True
+
+    def __enter__(self) -> WarmPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._ok and exc[0] is None:
+            self._pool.shutdown(wait=True)
+        else:
+            _abort_pool(self._pool)
 
 
 class _LongestFirst:
@@ -362,6 +449,12 @@ def _abort_pool(pool: ProcessPoolExecutor) -> None:
     for proc in processes:
         with contextlib.suppress(Exception):
             proc.join(timeout=5)
+    # The pool's manager thread reaps the workers too; once it is done, every
+    # worker's exit is recorded (a join that lost that race sees none).
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        with contextlib.suppress(Exception):
+            manager.join(timeout=5)
 
 
 def _run_dask(work: _Work, tasks: list[_Task], record, jobs: int, scheduler: str | None) -> None:

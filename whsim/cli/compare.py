@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -83,23 +84,30 @@ def compare(
     executor.
     """
     from whsim.report.terminal import print_compare
-    from whsim.sweep import check_pairs
+    from whsim.sweep import WarmPool, check_pairs, default_jobs
 
     executor = _executor(executor, scheduler)
-    scn = load(scenario, seed, horizon, days)
     d_list = [p.strip() for p in policies.split(",") if p.strip()]
     n_list = [n.strip() for n in navigators.split(",") if n.strip()] if navigators else [None]
     if not d_list:
         raise WhsimError("--policies: give at least one dispatcher, e.g. asnas,asnas-swap")
     pairs = [(d, n) for d in d_list for n in n_list]
-    labels = check_pairs(scn, pairs)  # a bad name or parameter fails before the folder is touched
-    target = out_dir or default_target(scn.name, "compare")
-    option = "--out" if out_dir is not None else "report folder"
-    with output_folder(target, force, option=option):
-        try:
-            runs = _compare_days(scn, pairs, labels, target, executor, jobs, scheduler)
-        except KeyboardInterrupt as exc:
-            interrupted(exc, target)
+    n_jobs = jobs if jobs is not None else default_jobs()
+    pool = None
+    if executor in (None, "process") and n_jobs > 1 and len(pairs) > 1:
+        # Several pairs on several cores: the sweep will use a pool (see
+        # run_sweep), so its workers boot now, beside the loading below.
+        pool = WarmPool(n_jobs)
+    with pool if pool is not None else contextlib.nullcontext():
+        scn = load(scenario, seed, horizon, days)
+        labels = check_pairs(scn, pairs)  # a bad name or parameter fails before the folder
+        target = out_dir or default_target(scn.name, "compare")
+        option = "--out" if out_dir is not None else "report folder"
+        with output_folder(target, force, option=option):
+            try:
+                runs = _compare_days(scn, pairs, labels, target, executor, jobs, scheduler, pool)
+            except KeyboardInterrupt as exc:
+                interrupted(exc, target)
     if OPTS.json:
         out.print_json(data={"out": str(target), "runs": [run_json(r, target) for r in runs]})
     elif not OPTS.quiet:
@@ -129,7 +137,7 @@ def _executor(executor: str | None, scheduler: str | None) -> str | None:
 
 
 def _compare_days(
-    scn, pairs, labels: list[str], target: Path, executor: str | None, jobs, scheduler
+    scn, pairs, labels: list[str], target: Path, executor: str | None, jobs, scheduler, pool
 ) -> list:
     """Run the sweep with a progress bar (or lines); write the comparison, partial on Ctrl-C."""
     from whsim.report.compare import write_compare
@@ -155,6 +163,7 @@ def _compare_days(
                 jobs=jobs,
                 scheduler=scheduler,
                 on_result=on_result,
+                pool=pool,
             )
         except KeyboardInterrupt as exc:
             partial = [r for r in getattr(exc, "result", None) or [] if r.days]
