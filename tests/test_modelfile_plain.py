@@ -89,7 +89,7 @@ def test_a_damaged_archive_is_a_clear_error(tmp_path):
     with zipfile.ZipFile(path, "w") as zf:
         for n, b in entries.items():
             zf.writestr(n, b)
-    with pytest.raises(ModelFileError, match="m.pt"):
+    with pytest.raises(ModelFileError, match=r"m\.pt"):
         modelfile.read_torch_arrays(path)
     (tmp_path / "t.pt").write_text("not a zip")
     with pytest.raises(ModelFileError, match="not a zip archive"):

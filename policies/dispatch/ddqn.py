@@ -83,6 +83,7 @@ __all__ = [
     "QModel",
     "default_model_path",
     "greedy_match",
+    "paired_dispatcher",
     "park_target_of",
 ]
 
@@ -374,6 +375,11 @@ class Decision:
 
 _PAIRS: weakref.WeakKeyDictionary[Any, DDQNDispatcher] = weakref.WeakKeyDictionary()
 """World view -> the ddqn dispatcher driving it (the ``park`` navigator looks it up)."""
+
+
+def paired_dispatcher(view: WorldView) -> DDQNDispatcher | None:
+    """The ``ddqn`` dispatcher driving ``view`` (set at its reset), or None."""
+    return _PAIRS.get(view)
 
 
 def park_target_of(view: WorldView) -> np.ndarray | None:

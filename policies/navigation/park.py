@@ -3,9 +3,9 @@
 A dispatcher only assigns orders; an idle robot's goal is the world's rule
 (stay, or return to an entrance). The learned ``ddqn`` dispatcher also picks a
 park cell for an idle robot (near the day's hot cells); this navigator reads
-that choice (:func:`policies.dispatch.ddqn.park_target_of`) and sends the idle
-robot there, then moves every robot as :class:`ShortestPath` does. With any
-other dispatcher it is plain shortest-path.
+that choice (the ``park_target`` of :func:`policies.dispatch.ddqn.paired_dispatcher`)
+and sends the idle robot there, then moves every robot as :class:`ShortestPath`
+does. With any other dispatcher it is plain shortest-path.
 """
 
 from __future__ import annotations
@@ -71,9 +71,9 @@ class ParkNavigator(ShortestPath):
         """One action per robot toward ``goals`` (idle robots: their park cell)."""
         paired = getattr(self, "_paired", None)
         if paired is None or paired[0] is not view:
-            from policies.dispatch.ddqn import _PAIRS
+            from policies.dispatch.ddqn import paired_dispatcher
 
-            paired = self._paired = (view, _PAIRS.get(view))
+            paired = self._paired = (view, paired_dispatcher(view))
         dispatcher = paired[1]
         if dispatcher is not None:
             park = dispatcher.park_target  # replaced at the dispatcher's reset
