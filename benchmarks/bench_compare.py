@@ -11,7 +11,9 @@ finished (policy, day)), times each line as it arrives and prints:
 * ``report``: from then to the end (tables and figures);
 * ``day s``: the sum of the days' own seconds (``wall_seconds``), per policy
   and in all, and ``use``: that sum over ``days x jobs``, how busy the
-  workers were (1.0: every core simulating all the time).
+  workers were (1.0: every core simulating all the time);
+* a CPU probe (a fixed pure-Python loop) after the sweeps: on a shared virtual
+  machine a core's speed varies by 2x at the same load average.
 
 Each executor runs the same command with ``--executor`` (``default``: none
 given, so the pool decides). Timings on a shared machine are noisy.
@@ -71,6 +73,18 @@ def run_once(args: argparse.Namespace, executor: str, out: Path) -> dict:
     return {"wall": wall, "start": first, "days": last, "day_seconds": dict(day_seconds)}
 
 
+def cpu_probe() -> float:
+    """Seconds for a fixed pure-Python loop (10M additions): how fast this
+    machine's core is right now. A shared virtual machine's core speed moves
+    with its neighbours even at a low load average, so the figure is printed
+    beside each sweep to read its wall time against."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(10_000_000):
+        total += i
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("scenario", nargs="?", default="seed-replica")
@@ -99,6 +113,7 @@ def main() -> None:
             f"{executor:<9} {r['wall']:>7.1f} {r['start']:>8.1f} {r['days']:>7.1f} "
             f"{r['wall'] - r['days']:>9.1f} {total:>7.1f} {use:>5.2f}  {per}"
         )
+    print(f"cpu probe (10M-addition Python loop, after the sweeps): {cpu_probe():.2f} s")
 
 
 if __name__ == "__main__":
