@@ -439,22 +439,39 @@ def _abort_pool(pool: ProcessPoolExecutor) -> None:
     """Cancel queued days and end the workers now (a running day cannot be cancelled).
 
     The workers ignore SIGTERM (see :func:`_init_process`) and hold nothing
-    to flush, so they are killed.
+    to flush, so they are killed. The pool's manager thread replaces a worker
+    that dies while it runs, so the workers are killed until that thread has
+    ended and no new one appears.
     """
-    processes = list(getattr(pool, "_processes", {}).values())
+    import time
+
+    # shutdown() drops the pool's references: keep the live dict of workers
+    # (the manager thread still adds replacements to it) and the thread.
+    workers = getattr(pool, "_processes", None) or {}
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
-    for proc in processes:
-        with contextlib.suppress(Exception):
-            proc.kill()
-    for proc in processes:
+    killed: dict[int, Any] = {}
+    deadline = time.monotonic() + 10.0
+    while True:
+        try:
+            current = dict(workers)
+        except RuntimeError:  # the manager thread changed it meanwhile: look again
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.005)
+            continue
+        fresh = {pid: proc for pid, proc in current.items() if pid not in killed}
+        for proc in fresh.values():
+            with contextlib.suppress(Exception):
+                proc.kill()
+        killed.update(fresh)
+        done = manager is None or not manager.is_alive()
+        if (done and not fresh) or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    for proc in killed.values():
         with contextlib.suppress(Exception):
             proc.join(timeout=5)
-    # The pool's manager thread reaps the workers too; once it is done, every
-    # worker's exit is recorded (a join that lost that race sees none).
-    manager = getattr(pool, "_executor_manager_thread", None)
-    if manager is not None:
-        with contextlib.suppress(Exception):
-            manager.join(timeout=5)
 
 
 def _run_dask(work: _Work, tasks: list[_Task], record, jobs: int, scheduler: str | None) -> None:
