@@ -1097,13 +1097,9 @@ class Asnas(MatrixDispatcher):
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled exact path for ``view``, or None without one."""
-        layout = view.layout
-        if not _kernels.COMPILED or layout.all_pairs is None:
-            return None
         if type(self).columns is not Asnas.columns:
             return None
-        return (layout.all_pairs, view.cell_order, view.robot_cell, view.robot_load,
-                layout.nearest_entrance, layout.entrance_distance)  # fmt: skip
+        return _kernels.exact_kernel_args(view)
 
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """Steps 1-2 (and 3-4 with swap) of ASNAS."""

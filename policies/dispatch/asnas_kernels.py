@@ -18,10 +18,46 @@ import numpy as np
 
 from whsim.layout import UNREACHABLE
 
-__all__ = ["COMPILED", "asnas_exact"]
+__all__ = ["COMPILED", "asnas_exact", "exact_kernel_args", "robot_costs", "waiting_orders"]
 
 _NO_ORDER = -1
 _BIG = np.int64(UNREACHABLE)
+
+
+def waiting_orders(cell_order):
+    """The waiting orders' ids, ascending (``World.waiting_orders``, as a loop)."""
+    orders = np.empty(cell_order.shape[0], dtype=np.int64)
+    m = 0
+    for c in range(cell_order.shape[0]):
+        if cell_order[c] != _NO_ORDER:
+            orders[m] = cell_order[c]
+            m += 1
+    orders = orders[:m]
+    orders.sort()
+    return orders
+
+
+def robot_costs(
+    all_pairs, orders, robot_cell, robot_load, nearest_entrance, entrance_distance, order_cell,
+    chaining,
+):  # fmt: skip
+    """:func:`~policies.dispatch.asnas.assignment_costs` (all robots available) as a loop:
+    ``(robots, orders)`` steps to reach each order, ``UNREACHABLE`` where barred."""
+    r, m = robot_cell.shape[0], orders.shape[0]
+    cost = np.empty((r, m), dtype=np.int64)
+    for i in range(r):
+        c = robot_cell[i]
+        if robot_load[i] == _NO_ORDER:
+            for j in range(m):
+                cost[i, j] = all_pairs[c, order_cell[orders[j]]]
+        elif chaining:
+            via = nearest_entrance[c]
+            for j in range(m):
+                cost[i, j] = np.int64(entrance_distance[c]) + all_pairs[via, order_cell[orders[j]]]
+        else:
+            for j in range(m):
+                cost[i, j] = _BIG
+    return cost
 
 
 def asnas_exact(
@@ -58,34 +94,16 @@ def asnas_exact(
         (the pruned path's); True otherwise.
     """
     r = robot_cell.shape[0]
-    # The waiting orders, ascending ids: the columns of the cost matrix.
-    orders = np.empty(cell_order.shape[0], dtype=np.int64)
-    m = 0
-    for c in range(cell_order.shape[0]):
-        if cell_order[c] != _NO_ORDER:
-            orders[m] = cell_order[c]
-            m += 1
+    orders = waiting_orders(cell_order)  # the columns of the cost matrix
+    m = orders.shape[0]
     if r * m > max_pairs:
         return False
     for i in range(r):
         out[i] = _NO_ORDER
     if m == 0:
         return True
-    orders = orders[:m]
-    orders.sort()
-    cost = np.empty((r, m), dtype=np.int64)
-    for i in range(r):
-        c = robot_cell[i]
-        if robot_load[i] == _NO_ORDER:
-            for j in range(m):
-                cost[i, j] = all_pairs[c, order_cell[orders[j]]]
-        elif chaining:
-            via = nearest_entrance[c]
-            for j in range(m):
-                cost[i, j] = np.int64(entrance_distance[c]) + all_pairs[via, order_cell[orders[j]]]
-        else:
-            for j in range(m):
-                cost[i, j] = _BIG
+    cost = robot_costs(all_pairs, orders, robot_cell, robot_load, nearest_entrance,
+                       entrance_distance, order_cell, chaining)  # fmt: skip
     # Steps 1-2: in robot order, the cheapest free column (lowest on ties).
     cols = np.full(r, -1, dtype=np.int64)
     taken = np.zeros(m, dtype=np.bool_)
@@ -120,10 +138,24 @@ def asnas_exact(
     return True
 
 
+def exact_kernel_args(view) -> tuple | None:
+    """The fixed arguments (``all_pairs`` .. ``entrance_distance``) of the
+    compiled small-fleet paths (:func:`asnas_exact`,
+    :func:`~policies.dispatch.hungarian_kernels.hungarian_small`) for ``view``;
+    None without numba or without an all-pairs table."""
+    layout = view.layout
+    if not COMPILED or layout.all_pairs is None:
+        return None
+    return (layout.all_pairs, view.cell_order, view.robot_cell, view.robot_load,
+            layout.nearest_entrance, layout.entrance_distance)  # fmt: skip
+
+
 COMPILED = False
 try:  # compiled: this runs every tick of a seed-scale day
     from numba import njit
 
+    waiting_orders = njit(cache=True)(waiting_orders)
+    robot_costs = njit(cache=True)(robot_costs)
     asnas_exact = njit(cache=True)(asnas_exact)
     COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency

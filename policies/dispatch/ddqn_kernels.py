@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from policies.dispatch.asnas_kernels import waiting_orders
+
 __all__ = ["COMPILED", "fill_features", "finish_decision", "greedy_match_kernel"]
 
 _NO_ORDER = -1
@@ -109,17 +111,8 @@ def fill_features(
     excl = np.zeros((r, c_all), dtype=np.bool_)
     if r == 0:
         return robots, feats, mask, keys, excl
-    m = 0
-    for c in range(cell_order.shape[0]):
-        if cell_order[c] != _NO_ORDER:
-            m += 1
-    orders = np.empty(m, dtype=np.int64)
-    m = 0
-    for c in range(cell_order.shape[0]):
-        if cell_order[c] != _NO_ORDER:
-            orders[m] = cell_order[c]
-            m += 1
-    orders.sort()  # ascending ids: arrival order, as view.waiting_orders()
+    orders = waiting_orders(cell_order)  # ascending ids, as view.waiting_orders()
+    m = orders.shape[0]
     n_waiting_feat = min(m / (2.0 * n_all), 2.0)
     idle_feat = n_idle / n_all
     n_park = park.shape[0]
@@ -200,6 +193,14 @@ def fill_features(
     return robots, feats, mask, keys, excl
 
 
+def _is_taken(taken, n_taken, key):
+    """Whether ``key`` is among the first ``n_taken`` entries of ``taken``."""
+    for s in range(n_taken):  # noqa: SIM110 - a loop, which numba compiles (any() of a generator it does not)
+        if taken[s] == key:
+            return True
+    return False
+
+
 def greedy_match_kernel(q, mask, keys, exclusive, declines, budget, limited, out):
     """:func:`~policies.dispatch.ddqn.greedy_match` as a loop (same order, same ties).
 
@@ -227,14 +228,8 @@ def greedy_match_kernel(q, mask, keys, exclusive, declines, budget, limited, out
         if out[i] >= 0:
             continue
         key = keys[i, j]
-        if exclusive[i, j]:
-            seen = False
-            for s in range(n_taken):
-                if taken[s] == key:
-                    seen = True
-                    break
-            if seen:
-                continue
+        if exclusive[i, j] and _is_taken(taken, n_taken, key):
+            continue
         if limited and declines[i, j] and spent >= budget:
             skipped[n_skipped] = idx
             n_skipped += 1
@@ -256,12 +251,7 @@ def greedy_match_kernel(q, mask, keys, exclusive, declines, budget, limited, out
             continue
         key = keys[i, j]
         if exclusive[i, j]:
-            seen = False
-            for u in range(n_taken):
-                if taken[u] == key:
-                    seen = True
-                    break
-            if seen:
+            if _is_taken(taken, n_taken, key):
                 continue
             taken[n_taken] = key
             n_taken += 1
@@ -336,6 +326,7 @@ COMPILED = False
 try:  # compiled: a seed-replica day makes 8,000 decisions
     from numba import njit
 
+    _is_taken = njit(cache=True)(_is_taken)
     fill_features = njit(cache=True)(fill_features)
     greedy_match_kernel = njit(cache=True)(greedy_match_kernel)
     finish_decision = njit(cache=True)(finish_decision)

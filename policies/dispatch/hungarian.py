@@ -43,6 +43,7 @@ from policies.dispatch.asnas import (
     nearest_rows,
     swap_nearest,
 )
+from policies.dispatch.asnas_kernels import exact_kernel_args
 from whsim.layout import UNREACHABLE
 from whsim.world import WorldView
 
@@ -276,13 +277,9 @@ class Hungarian(MatrixDispatcher):
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled small path for ``view``, or None without one."""
-        layout = view.layout
-        if not _kernels.COMPILED or layout.all_pairs is None:
+        if not _kernels.COMPILED or type(self).columns is not Hungarian.columns:
             return None
-        if type(self).columns is not Hungarian.columns:
-            return None
-        return (layout.all_pairs, view.cell_order, view.robot_cell, view.robot_load,
-                layout.nearest_entrance, layout.entrance_distance)  # fmt: skip
+        return exact_kernel_args(view)
 
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """The optimal assignment (see :func:`optimal_columns`)."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from policies.dispatch.asnas_kernels import robot_costs, waiting_orders
 from whsim.layout import UNREACHABLE
 
 __all__ = ["COMPILED", "MAX_ASSIGNMENTS", "hungarian_small"]
@@ -56,31 +57,14 @@ def hungarian_small(
         out: Per robot, written with its order id or -1.
     """
     n_robots = robot_cell.shape[0]
-    orders = np.empty(cell_order.shape[0], dtype=np.int64)
-    n = 0
-    for c in range(cell_order.shape[0]):
-        if cell_order[c] != _NO_ORDER:
-            orders[n] = cell_order[c]
-            n += 1
+    orders = waiting_orders(cell_order)
+    n = orders.shape[0]
     for i in range(n_robots):
         out[i] = _NO_ORDER
     if n == 0:
         return True
-    orders = orders[:n]
-    orders.sort()
-    cost = np.empty((n_robots, n), dtype=np.int64)
-    for i in range(n_robots):
-        c = robot_cell[i]
-        if robot_load[i] == _NO_ORDER:
-            for j in range(n):
-                cost[i, j] = all_pairs[c, order_cell[orders[j]]]
-        elif chaining:
-            via = nearest_entrance[c]
-            for j in range(n):
-                cost[i, j] = np.int64(entrance_distance[c]) + all_pairs[via, order_cell[orders[j]]]
-        else:
-            for j in range(n):
-                cost[i, j] = _BIG
+    cost = robot_costs(all_pairs, orders, robot_cell, robot_load, nearest_entrance,
+                       entrance_distance, order_cell, chaining)  # fmt: skip
     if n_robots == 1 or n == 1:
         # optimal_columns' special case: the first smallest reachable entry.
         best, bi, bj = _BIG, -1, -1
