@@ -438,3 +438,14 @@ def test_greedy_in_numpy_follows_the_trained_weights() -> None:
         assert agent.greedy(o).tolist() == torch_argmax
     assert [frozen.greedy(o).tolist() for o in observations] == before
     assert [agent.greedy(o).tolist() for o in observations] != before
+
+
+def test_eval_every_without_eval_days_trains_without_evaluating(tmp_path: Path) -> None:
+    # `whsim train --eval-every N --eval-days 0` crashed at step N (a mean over no days).
+    s = _short(tmp_path, "noeval", steps=300)
+    s.eval_every = 100
+    s.overrides = {**FAST, "learning_starts": 100, "hidden": (16,)}
+    result = train_superagent(s)
+    assert result.evals == []
+    assert "eval" not in (result.out / "log.csv").read_text().split("\n", 1)[1]
+    assert (result.out / "report.md").is_file()

@@ -399,7 +399,7 @@ def train_superagent(
                 log(record, step=t, kind="episode")
                 between = True
                 ep_return, ep_len = 0.0, 0
-            if s.eval_every and t % s.eval_every == 0:
+            if s.eval_every and s.eval_days and t % s.eval_every == 0:
                 ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
                 evals.append(ev)
                 log(ev, step=t, kind="eval")
@@ -418,7 +418,7 @@ def train_superagent(
         write_report(result, s, scn, agent)
         exc.result = result  # type: ignore[attr-defined]
         raise
-    if (not evals or evals[-1]["step"] != t) and (s.eval_every or s.eval_days):
+    if s.eval_days and (not evals or evals[-1]["step"] != t):
         ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
         evals.append(ev)
     if between:
