@@ -23,7 +23,8 @@ torch.set_num_threads(1)  # as the CLI trains
 
 def _filled_agent(heads: list[int], obs_shape: tuple[int, ...], **config) -> SuperAgent:
     """An agent whose replay buffer is full of random sparse 0/1 transitions."""
-    cfg = replace(SUPERAGENT_CONFIG, hidden=(32, 16), buffer_size=500, batch_size=16, **config)
+    config = {"hidden": (32, 16), "batch_size": 16, **config}
+    cfg = replace(SUPERAGENT_CONFIG, buffer_size=500, **config)
     agent = SuperAgent(obs_shape, heads, cfg)
     rng = np.random.default_rng(3)
     for _ in range(cfg.buffer_size):
@@ -34,17 +35,27 @@ def _filled_agent(heads: list[int], obs_shape: tuple[int, ...], **config) -> Sup
     return agent
 
 
+FULL = {"hidden": SUPERAGENT_CONFIG.hidden, "batch_size": SUPERAGENT_CONFIG.batch_size}
+"""``whsim train``'s network and batch (seed-replica's observation has 155 entries)."""
+
+
 @pytest.mark.parametrize(
-    ("heads", "loss", "obs_shape"),
+    ("heads", "loss", "obs_shape", "size"),
     [
-        ([5, 5], "huber", (23,)),
-        ([25], "huber", (23,)),
-        ([5, 5, 5], "mse", (23,)),
-        ([5, 5], "huber", (2, 3, 4)),  # an MLP over a shaped observation (its Flatten)
+        ([5, 5], "huber", (23,), {}),
+        ([25], "huber", (23,), {}),
+        ([5, 5, 5], "mse", (23,), {}),
+        ([3, 4], "huber", (23,), {}),  # unequal heads: the per-head targets
+        ([5, 5], "huber", (2, 3, 4), {}),  # an MLP over a shaped observation (its Flatten)
+        ([5, 5], "huber", (155,), FULL),  # the training run's matrix sizes
+        ([5, 5], "huber", (23,), {"max_grad_norm": 1e-3}),  # every step clipped
+        ([5, 5], "mse", (23,), {"max_grad_norm": None}),  # no clipping
     ],
 )
-def test_mlp_step_equals_autograd(heads: list[int], loss: str, obs_shape: tuple) -> None:
-    fast = _filled_agent(heads, obs_shape, loss=loss)
+def test_mlp_step_equals_autograd(
+    heads: list[int], loss: str, obs_shape: tuple, size: dict
+) -> None:
+    fast = _filled_agent(heads, obs_shape, loss=loss, **size)
     ref = copy.deepcopy(fast)
     for step in range(40):
         batch = fast.buffer.sample(fast.config.batch_size)
@@ -103,3 +114,40 @@ def test_greedy_equals_the_per_head_argmax(heads: list[int]) -> None:
         got = agent.greedy_numpy(obs, weights)
         assert got.dtype == np.int64 and got.shape == (len(heads),)
         np.testing.assert_array_equal(got, want)
+
+
+def test_compiled_greedy_equals_the_numpy_reference() -> None:
+    from policies.learning import branching
+
+    if branching._greedy_kernel is None:
+        pytest.skip("numba is not installed: greedy takes the numpy path")
+    agent = SuperAgent((155,), [5, 5], SUPERAGENT_CONFIG)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        obs = (rng.random(155) < 0.05).astype(np.float32)
+        want = agent._greedy_mlp(obs, agent._weight_views())
+        np.testing.assert_array_equal(agent.greedy(obs), want)
+    with torch.no_grad():  # the views follow in-place updates of the weights
+        agent.online.out.bias[7] = 1e6
+        agent.online.out.bias[2] = float("nan")
+    assert agent.greedy(obs).tolist() == [2, 2]  # NaN first, as np.argmax; then the 1e6
+
+
+@pytest.mark.parametrize(("heads", "size"), [([5, 5], FULL), ([25], FULL), ([5, 5, 5], {})])
+def test_mlp_step_is_the_same_at_any_thread_count(heads: list[int], size: dict) -> None:
+    # The CLI trains on one thread, the Python API on torch's default; the
+    # weights must not depend on which.
+    one = _filled_agent(heads, (155,), **size)
+    two = copy.deepcopy(one)
+    try:
+        for _ in range(30):
+            batch = one.buffer.sample(one.config.batch_size)
+            two.buffer.sample(two.config.batch_size)
+            torch.set_num_threads(1)
+            one.train_step(batch)
+            torch.set_num_threads(2)
+            two.train_step(batch)
+    finally:
+        torch.set_num_threads(1)
+    for a, b in zip(one.online.parameters(), two.online.parameters(), strict=True):
+        assert torch.equal(a, b)

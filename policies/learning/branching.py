@@ -187,6 +187,37 @@ def double_dqn_targets(
     return rewards.unsqueeze(1) + gamma * not_done.unsqueeze(1) * q_next
 
 
+def _double_dqn_targets_np(
+    online_next: np.ndarray,
+    target_next: np.ndarray,
+    heads: Sequence[int],
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    gamma: float,
+) -> np.ndarray:
+    """:func:`double_dqn_targets` on the concatenated ``(B, sum(heads))`` outputs, in numpy.
+
+    The same float32 operations in the same order (``r + (gamma (1 - done))
+    q_next``); argmax ties go to the lowest index in both.
+    """
+    b = online_next.shape[0]
+    if len(heads) > 1 and min(heads) == max(heads):
+        qo = online_next.reshape(b, len(heads), heads[0])
+        qt = target_next.reshape(qo.shape)
+        q_next = np.take_along_axis(qt, qo.argmax(axis=2)[:, :, None], axis=2)[:, :, 0]
+    else:
+        q_next = np.empty((b, len(heads)), dtype=np.float32)
+        start = 0
+        for h, width in enumerate(heads):
+            cut = slice(start, start + width)
+            a_star = online_next[:, cut].argmax(axis=1)
+            q_next[:, h] = target_next[:, cut][np.arange(b), a_star]
+            start += width
+    not_done = np.float32(1.0) - np.asarray(terminated).astype(np.float32)
+    scale = np.float32(gamma) * not_done
+    return np.asarray(rewards, dtype=np.float32)[:, None] + scale[:, None] * q_next
+
+
 def _head_strides(q: torch.Tensor) -> tuple[int, int, int]:
     """Strides ``(row, head, action)`` of equal heads cut from one row-major output."""
     return (q.stride(0), q.shape[1] * q.stride(1), q.stride(1))
@@ -204,27 +235,6 @@ def _adjacent(*groups: Sequence[torch.Tensor]) -> bool:
             ):
                 return False
     return True
-
-
-_MEAN = 1
-"""ATen's code for ``reduction="mean"`` (``torch.nn._reduction.get_enum("mean")``)."""
-
-
-def _mlp_forward(
-    layers: Sequence[nn.Linear], x: torch.Tensor, inputs: list[torch.Tensor] | None = None
-) -> torch.Tensor:
-    """``layers`` applied with ReLU between them (not after the last), as the MLP body does.
-
-    ``inputs`` (when given) receives each layer's input, for the backward pass.
-    """
-    last = len(layers) - 1
-    for k, layer in enumerate(layers):
-        if inputs is not None:
-            inputs.append(x)
-        x = F.linear(x, layer.weight, layer.bias)
-        if k < last:
-            x = torch.relu(x)
-    return x
 
 
 def _fused_adam_step(opt: torch.optim.Optimizer) -> None:
@@ -401,13 +411,20 @@ class SuperAgent:
         """
         if self.body != "mlp":
             return np.array([int(np.argmax(q)) for q in self.q_values(obs)], dtype=np.int64)
-        return self._greedy_mlp(np.asarray(obs, dtype=np.float32).reshape(-1), self._weight_views())
+        x = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if _greedy_kernel is not None:
+            weights, biases, heads = self._kernel_views()
+            out = np.empty(len(heads), dtype=np.int64)
+            _greedy_kernel(x, weights, biases, heads, out)
+            return out
+        return self._greedy_mlp(x, self._weight_views())
 
     def __getstate__(self) -> dict[str, Any]:
         # The weight views are numpy views of this process's tensors: a copy of
         # the agent takes its own (see _weight_views).
         state = dict(self.__dict__)
-        state.pop("_views", None)
+        for views in ("_views", "_kviews", "_plan"):
+            state.pop(views, None)
         return state
 
     def _weight_views(self) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -425,6 +442,24 @@ class SuperAgent:
                 for m in self._linear_layers()
             ]
             cached = self._views = (key, views)
+        return cached[1]
+
+    def _kernel_views(self) -> tuple[tuple, tuple, np.ndarray]:
+        """numpy views ``W`` (``(out, in)``) and ``b`` of the online layers, and the heads.
+
+        For :func:`_greedy_kernel`; kept like :meth:`_weight_views` (live
+        views of the parameters).
+        """
+        key = (id(self.online), self.online.out.weight.data_ptr())
+        cached = getattr(self, "_kviews", None)
+        if cached is None or cached[0] != key:
+            layers = self._linear_layers()
+            views = (
+                tuple(m.weight.detach().numpy() for m in layers),
+                tuple(m.bias.detach().numpy() for m in layers),
+                np.asarray(self.heads, dtype=np.int64),
+            )
+            cached = self._kviews = (key, views)
         return cached[1]
 
     def _linear_layers(self) -> list[nn.Linear]:
@@ -505,60 +540,116 @@ class SuperAgent:
         """:meth:`train_step_autograd` for the MLP body, with the backward pass written out.
 
         A training step is mostly this gradient step, and on a 256x256 MLP
-        with batch 64 autograd's bookkeeping (graph nodes, module calls, the
-        per-head gather and stack) costs about a fifth of it. The same ATen
-        kernels run in the same order (``linear``, the loss's own backward,
-        ``mm`` for the weight and input gradients, ``threshold_backward`` for
-        ReLU), so the gradients, hence the weights, are bit-identical to
-        autograd's (``tests/test_superagent_fast_step.py``); clipping and the
-        optimizer step are unchanged.
+        with batch 64 autograd's bookkeeping and the dozens of small torch
+        calls around the matrix products (graph nodes, module calls, the
+        per-head gather and stack, the loss, the clipping) cost about as
+        much as the products themselves. Here the products are the same
+        ATen ``addmm``/``mm`` calls (``F.linear`` is ``addmm``), the online
+        network reads ``obs`` and ``next_obs`` in one pass of ``2B`` rows
+        (each row's product is computed on its own, so the rows come out as
+        they do in two passes: tested), and everything on the ``(B, heads)``
+        outputs (the Double-DQN targets, the Huber or MSE gradient, the
+        scatter into the output columns, ReLU's backward) runs in numpy with
+        ATen's formulas, op for op. Clipping keeps ``clip_grad_norm_``'s
+        arithmetic (``_foreach_norm``, the norm of the norms, ``max /
+        (norm + 1e-6)`` clamped at 1) and skips the multiply by 1. The
+        weights, the optimizer moments, the loss and the mean Q equal
+        autograd's bit for bit on this machine's BLAS
+        (``tests/test_superagent_fast_step.py``).
         """
         cfg = self.config
-        layers = self._linear_layers()
-        target = [m for m in self.target.body if isinstance(m, nn.Linear)] + [self.target.out]
-        # The body's nn.Flatten, for an MLP over a shaped observation.
-        obs = torch.as_tensor(np.asarray(batch.obs, dtype=np.float32)).flatten(1)
-        next_obs = torch.as_tensor(np.asarray(batch.next_obs, dtype=np.float32)).flatten(1)
-        actions = torch.as_tensor(np.asarray(batch.actions, dtype=np.int64))
+        layers, target, offsets, grads = self._mlp_plan()
+        b = len(batch.rewards)
+        obs = np.asarray(batch.obs, dtype=np.float32).reshape(b, -1)
+        nxt = np.asarray(batch.next_obs, dtype=np.float32).reshape(b, -1)
+        last = len(layers) - 1
         with torch.no_grad():
-            y = double_dqn_targets(
-                self.online.split(_mlp_forward(layers, next_obs)),
-                self.online.split(_mlp_forward(target, next_obs)),
-                torch.as_tensor(np.asarray(batch.rewards, dtype=np.float32)),
-                torch.as_tensor(np.asarray(batch.terminated)),
-                cfg.gamma,
-            )
-            inputs: list[torch.Tensor] = []  # each layer's input (post-ReLU activations)
-            q_all = _mlp_forward(layers, obs, inputs)
-            # The taken action's column in the concatenated output of all heads.
-            cols = actions + self._head_offsets()
-            q = q_all.gather(1, cols)
-            one = torch.ones((), dtype=q.dtype)
-            if cfg.loss == "huber":
-                loss = F.smooth_l1_loss(q, y)
-                grad_q = torch.ops.aten.smooth_l1_loss_backward(one, q, y, _MEAN, 1.0)
-            else:
-                loss = F.mse_loss(q, y)
-                grad_q = torch.ops.aten.mse_loss_backward(one, q, y, _MEAN)
-            grad = torch.zeros_like(q_all).scatter_(1, cols, grad_q)
-            for k in range(len(layers) - 1, -1, -1):
-                layer, x = layers[k], inputs[k]
-                layer.weight.grad = grad.t().mm(x)
-                layer.bias.grad = grad.sum(0)
+            # Each layer's input, obs rows first: the backward pass reads rows [:b].
+            inputs = [torch.from_numpy(np.concatenate((obs, nxt)))]
+            for k, layer in enumerate(layers):
+                h = torch.addmm(layer.bias, inputs[-1], layer.weight.t())
+                if k < last:
+                    inputs.append(h.relu_())
+            h_t = torch.from_numpy(nxt)
+            for k, layer in enumerate(target):
+                h_t = torch.addmm(layer.bias, h_t, layer.weight.t())
+                if k < last:
+                    h_t.relu_()
+        out = h.numpy()
+        q_all, online_next, target_next = out[:b], out[b:], h_t.numpy()
+        y = _double_dqn_targets_np(
+            online_next, target_next, self.heads, batch.rewards, batch.terminated, cfg.gamma
+        )
+        rows = np.arange(b)[:, None]
+        cols = np.asarray(batch.actions, dtype=np.int64) + offsets
+        q = q_all[rows, cols]
+        diff = q - y
+        n = diff.size
+        if cfg.loss == "huber":
+            # ATen's smooth_l1_loss (beta 1, mean) and its backward.
+            loss = np.where(np.abs(diff) < 1.0, 0.5 * diff * diff, np.abs(diff) - 0.5)
+            norm = np.float32(1.0 / n)
+            grad_q = np.where(diff <= -1.0, -norm, np.where(diff >= 1.0, norm, norm * diff))
+        else:
+            loss = diff * diff
+            grad_q = diff * np.float32(2.0 / n)
+        grad = np.zeros_like(q_all)
+        grad[rows, cols] = grad_q
+        threads = torch.get_num_threads()
+        with torch.no_grad():
+            g = torch.from_numpy(grad)
+            for k in range(last, -1, -1):
+                layer, x = layers[k], inputs[k][:b]
+                w_grad, b_grad = grads[2 * k], grads[2 * k + 1]
+                if k == last and threads > 1:
+                    # MKL splits this small product's sum over the batch when it
+                    # has a second thread: one thread keeps the weights the same
+                    # at any thread count (tests/test_superagent_fast_step.py).
+                    torch.set_num_threads(1)
+                    torch.mm(g.t(), x, out=w_grad)
+                    torch.set_num_threads(threads)
+                else:
+                    torch.mm(g.t(), x, out=w_grad)
+                torch.sum(g, 0, out=b_grad)
                 if k:
-                    grad = torch.ops.aten.threshold_backward(grad.mm(layer.weight), x, 0)
+                    g = torch.ops.aten.threshold_backward(torch.mm(g, layer.weight), x, 0)
             if cfg.max_grad_norm is not None:
-                # clip_grad_norm_'s CPU foreach path, op for op, without its grouping.
-                grads = [p.grad for p in self.online.parameters()]
-                norms = torch._foreach_norm(grads, 2.0)
-                total = torch.linalg.vector_norm(torch.stack(norms), 2.0)
-                coef = torch.clamp(float(cfg.max_grad_norm) / (total + 1e-6), max=1.0)
-                torch._foreach_mul_(grads, coef)
+                total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+                # clip_grad_norm_'s coefficient in float32: max * (1 / (norm + 1e-6)).
+                coef = np.float32(cfg.max_grad_norm) * (
+                    np.float32(1.0) / (total.numpy() + np.float32(1e-6))
+                )
+                if coef < 1.0:  # clamp(max=1): a factor of 1 leaves the gradients as they are
+                    torch._foreach_mul_(grads, float(coef))
         _fused_adam_step(self.optimizer)
         self.num_updates += 1
-        self.last_loss = float(loss.item())
-        self.last_mean_q = float(q.mean().item())
+        # The mean as torch reduces it (the logged figures match autograd's).
+        self.last_loss = float(torch.from_numpy(loss).mean())
+        self.last_mean_q = float(torch.from_numpy(q).mean())
         return self.last_loss
+
+    def _mlp_plan(self) -> tuple[list[nn.Linear], list[nn.Linear], np.ndarray, list[torch.Tensor]]:
+        """The online and target linear layers, each head's first column and the gradients.
+
+        Kept between steps (taken again when a network object changes): the
+        gradients are the parameters' ``.grad`` tensors, which each step
+        overwrites in place.
+        """
+        key = (id(self.online), id(self.target))
+        plan = getattr(self, "_plan", None)
+        if plan is not None and plan[0] == key:
+            params, grads = plan[2], plan[1][3]
+            # Still the parameters' own gradients (autograd or zero_grad may replace them).
+            if all(p.grad is g for p, g in zip(params, grads, strict=True)):
+                return plan[1]
+        layers = self._linear_layers()
+        target = [m for m in self.target.body if isinstance(m, nn.Linear)] + [self.target.out]
+        params = [p for layer in layers for p in (layer.weight, layer.bias)]
+        for p in params:
+            p.grad = torch.zeros_like(p)
+        grads = [p.grad for p in params]
+        self._plan = (key, (layers, target, self._head_offsets().numpy(), grads), params)
+        return self._plan[1]
 
     def _head_offsets(self) -> torch.Tensor:
         """Each head's first column in the concatenated Q output, shape ``(heads,)``."""
@@ -742,6 +833,54 @@ class SuperAgent:
     def load(cls, path: str | Path, *, training: bool = True) -> SuperAgent:
         """Read a model (or checkpoint) file written by :meth:`save`."""
         return cls.from_state(cls.read(path), path, training=training)
+
+
+def _greedy_mlp_kernel(
+    x: np.ndarray, weights: tuple, biases: tuple, heads: np.ndarray, out: np.ndarray
+) -> None:
+    """Per-head argmax of the ReLU MLP ``(W, b)`` at ``x``, written to ``out``.
+
+    A training step acts once: three matrix-vector products of a 256x256 MLP
+    cost less as one compiled loop than as numpy calls. Each output is a dot
+    product over a row of ``W`` (as ``nn.Linear`` stores it), summed in
+    vector lanes (``reassoc``), so the Q-values can differ from numpy's in the
+    last bits; ties (and NaNs) go to the lowest index, as ``np.argmax``'s do.
+    """
+    h = x
+    last = len(weights) - 1
+    for k in range(len(weights)):
+        w = weights[k]
+        b = biases[k]
+        n_out, n_in = w.shape
+        z = np.empty(n_out, dtype=np.float32)
+        for j in range(n_out):
+            s = np.float32(0.0)
+            for i in range(n_in):
+                s += w[j, i] * h[i]
+            v = s + b[j]
+            if k < last and v < 0.0:
+                v = np.float32(0.0)
+            z[j] = v
+        h = z
+    start = 0
+    for a in range(len(heads)):
+        best = start
+        for c in range(start + 1, start + heads[a]):
+            if h[best] != h[best]:  # a NaN is the maximum, as for np.argmax
+                break
+            if h[c] > h[best] or h[c] != h[c]:
+                best = c
+        out[a] = best - start
+        start += heads[a]
+
+
+_greedy_kernel: Any = None
+try:  # compiled acting; the numpy path (SuperAgent._greedy_mlp) is the fallback
+    from numba import njit
+
+    _greedy_kernel = njit(cache=True, fastmath={"reassoc", "contract"})(_greedy_mlp_kernel)
+except ImportError:  # pragma: no cover - numba is a core dependency
+    pass
 
 
 def _version() -> str:
