@@ -151,3 +151,38 @@ def test_mlp_step_is_the_same_at_any_thread_count(heads: list[int], size: dict) 
         torch.set_num_threads(1)
     for a, b in zip(one.online.parameters(), two.online.parameters(), strict=True):
         assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("heads", [[5, 5], [3, 4], [25], [5, 5, 5]])
+@pytest.mark.parametrize("huber", [True, False])
+def test_compiled_td_loss_grad_equals_the_numpy_reference(heads: list[int], huber: bool) -> None:
+    from policies.learning import branching
+    from policies.learning.replay import Batch
+
+    if branching._td_kernel is None:
+        pytest.skip("numba is not installed: the numpy path runs")
+    rng = np.random.default_rng(7)
+    b, width = 32, sum(heads)
+    offsets = np.concatenate([[0], np.cumsum(heads)[:-1]]).astype(np.int64)
+    for trial in range(20):
+        # Small integers: many argmax ties; wide values: both Huber branches.
+        out = rng.integers(-3, 4, size=(2 * b, width)).astype(np.float32)
+        if trial % 2:
+            out = (out * rng.random((2 * b, width)) * 2).astype(np.float32)
+        target_next = rng.normal(size=(b, width)).astype(np.float32)
+        actions = np.stack([rng.integers(0, h, size=b) for h in heads], axis=1)
+        batch = Batch(
+            obs=np.zeros((b, 1), np.float32),
+            actions=actions,
+            rewards=rng.normal(size=b).astype(np.float32),
+            next_obs=np.zeros((b, 1), np.float32),
+            terminated=rng.random(b) < 0.2,
+            truncated=np.zeros(b, bool),
+            indices=np.arange(b),
+            weights=np.ones(b, np.float32),
+        )
+        got = branching._td_loss_grad(out, target_next, heads, offsets, batch, 0.99, huber)
+        want = branching._td_loss_grad_np(out, target_next, heads, offsets, batch, 0.99, huber)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype == np.float32
+            np.testing.assert_array_equal(g, w)

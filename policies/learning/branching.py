@@ -218,6 +218,124 @@ def _double_dqn_targets_np(
     return np.asarray(rewards, dtype=np.float32)[:, None] + scale[:, None] * q_next
 
 
+def _td_loss_grad(
+    out: np.ndarray,
+    target_next: np.ndarray,
+    heads: Sequence[int],
+    offsets: np.ndarray,
+    batch: Batch,
+    gamma: float,
+    huber: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The taken actions' Q, the per-entry loss and its gradient on the online output.
+
+    ``out`` is the online network's output on ``obs`` (rows ``:B``) then
+    ``next_obs`` (rows ``B:``), ``target_next`` the target network's on
+    ``next_obs``. Returns ``q`` and ``loss`` ``(B, heads)`` and the gradient
+    of the mean loss with respect to ``out[:B]`` (zero outside the taken
+    columns). Compiled (:func:`_td_kernel`) where numba is installed;
+    :func:`_td_loss_grad_np` is the reference it is tested against.
+    """
+    b = len(batch.rewards)
+    if _td_kernel is not None:
+        q = np.empty((b, len(heads)), dtype=np.float32)
+        loss = np.empty_like(q)
+        grad = np.zeros((b, out.shape[1]), dtype=np.float32)
+        _td_kernel(
+            out, target_next, np.asarray(heads, dtype=np.int64), offsets,
+            np.asarray(batch.actions, dtype=np.int64).reshape(b, -1),
+            np.asarray(batch.rewards, dtype=np.float32), np.asarray(batch.terminated, dtype=bool),
+            np.float32(gamma), huber, q, loss, grad,
+        )  # fmt: skip
+        return q, loss, grad
+    return _td_loss_grad_np(out, target_next, heads, offsets, batch, gamma, huber)
+
+
+def _td_loss_grad_np(
+    out: np.ndarray,
+    target_next: np.ndarray,
+    heads: Sequence[int],
+    offsets: np.ndarray,
+    batch: Batch,
+    gamma: float,
+    huber: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_td_loss_grad` in numpy: ATen's formulas, op for op, in float32."""
+    b = len(batch.rewards)
+    q_all, online_next = out[:b], out[b:]
+    y = _double_dqn_targets_np(
+        online_next, target_next, heads, batch.rewards, batch.terminated, gamma
+    )
+    rows = np.arange(b)[:, None]
+    cols = np.asarray(batch.actions, dtype=np.int64).reshape(b, -1) + offsets
+    q = q_all[rows, cols]
+    diff = q - y
+    n = diff.size
+    if huber:
+        # smooth_l1_loss (beta 1, mean) and smooth_l1_loss_backward.
+        loss = np.where(np.abs(diff) < 1.0, 0.5 * diff * diff, np.abs(diff) - 0.5)
+        norm = np.float32(1.0 / n)
+        grad_q = np.where(diff <= -1.0, -norm, np.where(diff >= 1.0, norm, norm * diff))
+    else:  # mse_loss and mse_loss_backward
+        loss = diff * diff
+        grad_q = diff * np.float32(2.0 / n)
+    grad = np.zeros_like(q_all)
+    grad[rows, cols] = grad_q
+    return q, loss, grad
+
+
+def _td_kernel_py(
+    out: np.ndarray,
+    target_next: np.ndarray,
+    heads: np.ndarray,
+    offsets: np.ndarray,
+    actions: np.ndarray,
+    rewards: np.ndarray,
+    terminated: np.ndarray,
+    gamma: np.float32,
+    huber: bool,
+    q: np.ndarray,
+    loss: np.ndarray,
+    grad: np.ndarray,
+) -> None:
+    """:func:`_td_loss_grad_np` as one loop (compiled to :func:`_td_kernel`).
+
+    Every operation is a float32 one in the reference's order (no fast-math:
+    the same roundings); argmax ties and NaNs go to the lowest index.
+    """
+    b, n_heads = q.shape
+    n = b * n_heads
+    norm = np.float32(1.0 / n) if huber else np.float32(2.0 / n)
+    half = np.float32(0.5)
+    for r in range(b):
+        scale = gamma * (np.float32(1.0) - np.float32(terminated[r]))
+        for k in range(n_heads):
+            start = offsets[k]
+            best = start
+            for c in range(start + 1, start + heads[k]):
+                if out[b + r, best] != out[b + r, best]:
+                    break
+                if out[b + r, c] > out[b + r, best] or out[b + r, c] != out[b + r, c]:
+                    best = c
+            y = rewards[r] + scale * target_next[r, best]
+            col = start + actions[r, k]
+            value = out[r, col]
+            d = value - y
+            q[r, k] = value
+            if huber:
+                ad = abs(d)
+                loss[r, k] = half * d * d if ad < 1.0 else ad - half
+                if d <= -1.0:
+                    grad[r, col] = -norm
+                elif d >= 1.0:
+                    grad[r, col] = norm
+                else:
+                    grad[r, col] = norm * d
+            else:
+                loss[r, k] = d * d
+                grad[r, col] = d * norm
+
+
 def _head_strides(q: torch.Tensor) -> tuple[int, int, int]:
     """Strides ``(row, head, action)`` of equal heads cut from one row-major output."""
     return (q.stride(0), q.shape[1] * q.stride(1), q.stride(1))
@@ -575,26 +693,9 @@ class SuperAgent:
                 h_t = torch.addmm(layer.bias, h_t, layer.weight.t())
                 if k < last:
                     h_t.relu_()
-        out = h.numpy()
-        q_all, online_next, target_next = out[:b], out[b:], h_t.numpy()
-        y = _double_dqn_targets_np(
-            online_next, target_next, self.heads, batch.rewards, batch.terminated, cfg.gamma
+        q, loss, grad = _td_loss_grad(
+            h.numpy(), h_t.numpy(), self.heads, offsets, batch, cfg.gamma, cfg.loss == "huber"
         )
-        rows = np.arange(b)[:, None]
-        cols = np.asarray(batch.actions, dtype=np.int64) + offsets
-        q = q_all[rows, cols]
-        diff = q - y
-        n = diff.size
-        if cfg.loss == "huber":
-            # ATen's smooth_l1_loss (beta 1, mean) and its backward.
-            loss = np.where(np.abs(diff) < 1.0, 0.5 * diff * diff, np.abs(diff) - 0.5)
-            norm = np.float32(1.0 / n)
-            grad_q = np.where(diff <= -1.0, -norm, np.where(diff >= 1.0, norm, norm * diff))
-        else:
-            loss = diff * diff
-            grad_q = diff * np.float32(2.0 / n)
-        grad = np.zeros_like(q_all)
-        grad[rows, cols] = grad_q
         threads = torch.get_num_threads()
         with torch.no_grad():
             g = torch.from_numpy(grad)
@@ -875,10 +976,12 @@ def _greedy_mlp_kernel(
 
 
 _greedy_kernel: Any = None
-try:  # compiled acting; the numpy path (SuperAgent._greedy_mlp) is the fallback
+_td_kernel: Any = None
+try:  # compiled; the numpy paths (SuperAgent._greedy_mlp, _td_loss_grad_np) are the fallback
     from numba import njit
 
     _greedy_kernel = njit(cache=True, fastmath={"reassoc", "contract"})(_greedy_mlp_kernel)
+    _td_kernel = njit(cache=True)(_td_kernel_py)
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
 

@@ -629,6 +629,8 @@ def train_round(
         or len(buffer) < config.batch_size
     ):
         return None
+    if config.gradient_steps == 1:
+        return float(train_step(buffer.sample(config.batch_size)))
     losses = [train_step(buffer.sample(config.batch_size)) for _ in range(config.gradient_steps)]
     return float(np.mean(losses))
 

@@ -90,6 +90,11 @@ def reward_terms(
     return r
 
 
+def _total(counts: np.ndarray) -> int:
+    """``int(counts.sum())``; a small fleet's few counters add faster as Python ints."""
+    return sum(counts.tolist()) if len(counts) <= 64 else int(counts.sum())
+
+
 def _dist(a: np.ndarray, b: np.ndarray, kind: str) -> np.ndarray:
     diff = (a - b).astype(np.float64)
     if kind == "manhattan":
@@ -264,11 +269,11 @@ class DispatchEnv(gym.Env[np.ndarray, Any]):
         self._fulfilled0 = self.engine.world.fulfilled.copy()
         return self._observe(), self._info(0, 0)
 
-    def _info(self, picked: int, dropped: int) -> dict[str, Any]:
+    def _info(self, picked: int, dropped: int, orders: int | None = None) -> dict[str, Any]:
         return {
             "picked": picked,
             "fulfilled": dropped,
-            "orders": int(self.engine.world.fulfilled.sum()),
+            "orders": _total(self.engine.world.fulfilled) if orders is None else orders,
             "day": self.day,
             "time": self.t,
         }
@@ -278,11 +283,11 @@ class DispatchEnv(gym.Env[np.ndarray, Any]):
             raise RuntimeError("call reset() before step()")
         world = self.engine.world
         self._puppet.moves = self.moves_of(action)
-        picks0, drops0 = int(world.pickups.sum()), int(world.fulfilled.sum())
+        picks0, drops0 = _total(world.pickups), _total(world.fulfilled)
         self.engine.run_until(self.t + 1)
         self.t += 1
-        picked = int(world.pickups.sum()) - picks0
-        dropped = int(world.fulfilled.sum()) - drops0
+        picked = _total(world.pickups) - picks0
+        dropped = _total(world.fulfilled) - drops0
         view = world.view
         if self.method in ("m3", "m5"):
             loaded = view.robot_load != NO_ORDER
@@ -304,4 +309,5 @@ class DispatchEnv(gym.Env[np.ndarray, Any]):
         truncated = not terminated and (
             self.t >= self.episode_steps or self.t >= self.engine.horizon
         )
-        return self._observe(), float(reward), terminated, truncated, self._info(picked, dropped)
+        info = self._info(picked, dropped, drops0 + dropped)
+        return self._observe(), float(reward), terminated, truncated, info
