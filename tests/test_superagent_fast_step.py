@@ -21,15 +21,17 @@ from policies.learning.branching import SUPERAGENT_CONFIG, SuperAgent
 torch.set_num_threads(1)  # as the CLI trains
 
 
-def _filled_agent(heads: list[int], obs_shape: tuple[int, ...], **config) -> SuperAgent:
-    """An agent whose replay buffer is full of random sparse 0/1 transitions."""
+def _filled_agent(
+    heads: list[int], obs_shape: tuple[int, ...], density: float = 0.1, **config
+) -> SuperAgent:
+    """An agent whose replay buffer is full of random 0/1 transitions (``density`` ones)."""
     config = {"hidden": (32, 16), "batch_size": 16, **config}
     cfg = replace(SUPERAGENT_CONFIG, buffer_size=500, **config)
     agent = SuperAgent(obs_shape, heads, cfg)
     rng = np.random.default_rng(3)
     for _ in range(cfg.buffer_size):
-        obs = (rng.random(obs_shape) < 0.1).astype(np.float32)
-        nxt = (rng.random(obs_shape) < 0.1).astype(np.float32)
+        obs = (rng.random(obs_shape) < density).astype(np.float32)
+        nxt = (rng.random(obs_shape) < density).astype(np.float32)
         action = rng.integers(0, heads[0], size=len(heads))
         agent.buffer.add(obs, action, float(rng.normal()), nxt, bool(rng.random() < 0.1), False)
     return agent
@@ -50,6 +52,7 @@ FULL = {"hidden": SUPERAGENT_CONFIG.hidden, "batch_size": SUPERAGENT_CONFIG.batc
         ([5, 5], "huber", (155,), FULL),  # the training run's matrix sizes
         ([5, 5], "huber", (23,), {"max_grad_norm": 1e-3}),  # every step clipped
         ([5, 5], "mse", (23,), {"max_grad_norm": None}),  # no clipping
+        ([5, 5], "huber", (155,), {**FULL, "density": 0.5}),  # dense: no sparse first layer
     ],
 )
 def test_mlp_step_equals_autograd(
@@ -186,3 +189,19 @@ def test_compiled_td_loss_grad_equals_the_numpy_reference(heads: list[int], hube
         for g, w in zip(got, want, strict=True):
             assert g.dtype == w.dtype == np.float32
             np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("density", [0.0, 0.05, 0.3, 1.0])
+def test_sparse_first_layer_equals_the_dense_product(density: float) -> None:
+    from policies.learning import branching
+
+    if branching._sparse_kernel is None:
+        pytest.skip("numba is not installed: the dense product runs")
+    rng = np.random.default_rng(int(density * 100))
+    layer = torch.nn.Linear(40, 24)
+    x = np.where(rng.random((12, 40)) < density, rng.normal(size=(12, 40)), 0.0)
+    x = x.astype(np.float32)  # any values, not only 0/1
+    got = branching._sparse_relu(x, layer, np.ascontiguousarray(layer.weight.detach().numpy().T))
+    with torch.no_grad():
+        want = torch.relu(layer(torch.from_numpy(x)))
+    torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-6)

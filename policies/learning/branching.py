@@ -541,7 +541,7 @@ class SuperAgent:
         # The weight views are numpy views of this process's tensors: a copy of
         # the agent takes its own (see _weight_views).
         state = dict(self.__dict__)
-        for views in ("_views", "_kviews", "_plan"):
+        for views in ("_views", "_kviews", "_plan", "_wt"):
             state.pop(views, None)
         return state
 
@@ -661,18 +661,25 @@ class SuperAgent:
         with batch 64 autograd's bookkeeping and the dozens of small torch
         calls around the matrix products (graph nodes, module calls, the
         per-head gather and stack, the loss, the clipping) cost about as
-        much as the products themselves. Here the products are the same
-        ATen ``addmm``/``mm`` calls (``F.linear`` is ``addmm``), the online
-        network reads ``obs`` and ``next_obs`` in one pass of ``2B`` rows
-        (each row's product is computed on its own, so the rows come out as
-        they do in two passes: tested), and everything on the ``(B, heads)``
-        outputs (the Double-DQN targets, the Huber or MSE gradient, the
-        scatter into the output columns, ReLU's backward) runs in numpy with
-        ATen's formulas, op for op. Clipping keeps ``clip_grad_norm_``'s
-        arithmetic (``_foreach_norm``, the norm of the norms, ``max /
-        (norm + 1e-6)`` clamped at 1) and skips the multiply by 1. The
-        weights, the optimizer moments, the loss and the mean Q equal
-        autograd's bit for bit on this machine's BLAS
+        much as the products themselves. Here:
+
+        * the products are the same ATen ``addmm``/``mm`` calls (``F.linear``
+          is ``addmm``); the online network reads ``obs`` and ``next_obs`` in
+          one pass of ``2B`` rows (each row's product is computed on its own,
+          so the rows come out as in two passes);
+        * a mostly-zero input (the env's one-hot observations) enters the
+          first hidden layer through its nonzero entries only
+          (:func:`_sparse_relu`), a third of the products' work;
+        * the work on the ``(B, heads)`` outputs (Double-DQN targets, Huber or
+          MSE gradient, the scatter into the taken columns) is one compiled
+          loop with ATen's float32 formulas (:func:`_td_loss_grad`);
+        * clipping keeps ``clip_grad_norm_``'s arithmetic (``_foreach_norm``,
+          the norm of the norms, ``max / (norm + 1e-6)`` clamped at 1) and
+          skips the multiply by 1.
+
+        The weights, the optimizer moments, the loss and the mean Q equal
+        autograd's bit for bit on this machine's MKL, at the training sizes
+        too, and do not depend on torch's thread count
         (``tests/test_superagent_fast_step.py``).
         """
         cfg = self.config
@@ -681,16 +688,23 @@ class SuperAgent:
         obs = np.asarray(batch.obs, dtype=np.float32).reshape(b, -1)
         nxt = np.asarray(batch.next_obs, dtype=np.float32).reshape(b, -1)
         last = len(layers) - 1
+        x = np.concatenate((obs, nxt))
+        # A sparse input (the flat and grid observations are mostly zeros) enters
+        # the first hidden layer through its nonzero entries only (_sparse_relu).
+        sparse = _sparse_kernel is not None and last > 0 and 4 * np.count_nonzero(x) <= x.size
         with torch.no_grad():
             # Each layer's input, obs rows first: the backward pass reads rows [:b].
-            inputs = [torch.from_numpy(np.concatenate((obs, nxt)))]
-            for k, layer in enumerate(layers):
-                h = torch.addmm(layer.bias, inputs[-1], layer.weight.t())
+            inputs = [torch.from_numpy(x)]
+            h_t = torch.from_numpy(nxt)
+            if sparse:
+                inputs.append(_sparse_relu(x, layers[0], self._transposed(layers[0], fresh=True)))
+                h_t = _sparse_relu(nxt, target[0], self._transposed(target[0]))
+            for k in range(len(inputs) - 1, len(layers)):
+                h = torch.addmm(layers[k].bias, inputs[-1], layers[k].weight.t())
                 if k < last:
                     inputs.append(h.relu_())
-            h_t = torch.from_numpy(nxt)
-            for k, layer in enumerate(target):
-                h_t = torch.addmm(layer.bias, h_t, layer.weight.t())
+            for k in range(1 if sparse else 0, len(target)):
+                h_t = torch.addmm(target[k].bias, h_t, target[k].weight.t())
                 if k < last:
                     h_t.relu_()
         q, loss, grad = _td_loss_grad(
@@ -728,6 +742,25 @@ class SuperAgent:
         self.last_loss = float(torch.from_numpy(loss).mean())
         self.last_mean_q = float(torch.from_numpy(q).mean())
         return self.last_loss
+
+    def _transposed(self, layer: nn.Linear, fresh: bool = False) -> np.ndarray:
+        """``layer.weight.T`` as a C-contiguous copy; ``fresh`` copies it again.
+
+        The online layer changes every step (``fresh``); the target's copy is
+        kept until the weight's version counter moves (``load_state_dict``
+        copies in place and bumps it).
+        """
+        cache = self.__dict__.setdefault("_wt", {})
+        w = layer.weight
+        key = (w.data_ptr(), w._version)
+        entry = cache.get(id(layer))
+        if fresh or entry is None or entry[0] != key:
+            out = entry[1] if entry is not None and entry[1].shape == w.shape[::-1] else None
+            if out is None:
+                out = np.empty(w.shape[::-1], dtype=np.float32)
+            np.copyto(out, w.detach().numpy().T)
+            entry = cache[id(layer)] = (key, out)
+        return entry[1]
 
     def _mlp_plan(self) -> tuple[list[nn.Linear], list[nn.Linear], np.ndarray, list[torch.Tensor]]:
         """The online and target linear layers, each head's first column and the gradients.
@@ -975,13 +1008,51 @@ def _greedy_mlp_kernel(
         start += heads[a]
 
 
+def _sparse_relu(x: np.ndarray, layer: nn.Linear, weight_t: np.ndarray) -> torch.Tensor:
+    """``relu(layer(x))`` for a mostly-zero ``x``, from ``weight_t = layer.weight.T``.
+
+    Each output is the bias plus the weights of the row's nonzero inputs,
+    summed in input order (fused multiply-adds), which is how MKL's kernel
+    sums a product this narrow: the values equal ``addmm``'s on this
+    machine (the gradient-step tests compare with autograd bit for bit).
+    """
+    out = np.empty((x.shape[0], weight_t.shape[1]), dtype=np.float32)
+    _sparse_kernel(x, weight_t, layer.bias.detach().numpy(), out)
+    return torch.from_numpy(out)
+
+
+def _sparse_relu_kernel(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, out: np.ndarray):
+    """:func:`_sparse_relu`'s loop: one row at a time over its nonzero inputs."""
+    n_in, n_out = weight_t.shape
+    nonzero = np.empty(n_in, dtype=np.int64)
+    for r in range(x.shape[0]):
+        m = 0
+        for k in range(n_in):
+            if x[r, k] != 0.0:
+                nonzero[m] = k
+                m += 1
+        row = out[r]
+        row[:] = 0.0
+        for t in range(m):
+            k = nonzero[t]
+            v = x[r, k]
+            w = weight_t[k]
+            for j in range(n_out):
+                row[j] += w[j] * v
+        for j in range(n_out):
+            z = bias[j] + row[j]
+            row[j] = z if z > 0.0 else np.float32(0.0)
+
+
 _greedy_kernel: Any = None
 _td_kernel: Any = None
+_sparse_kernel: Any = None
 try:  # compiled; the numpy paths (SuperAgent._greedy_mlp, _td_loss_grad_np) are the fallback
     from numba import njit
 
     _greedy_kernel = njit(cache=True, fastmath={"reassoc", "contract"})(_greedy_mlp_kernel)
     _td_kernel = njit(cache=True)(_td_kernel_py)
+    _sparse_kernel = njit(cache=True, fastmath={"contract"})(_sparse_relu_kernel)
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
 
