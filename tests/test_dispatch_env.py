@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -411,7 +412,10 @@ def test_loaded_behaviour_table(tiny_trained) -> None:
     )
     # The same greedy day in the engine: the deliveries agree.
     assert int(table["delivered"].sum()) == int(run.days[0].fulfilled.sum())
-    assert (result.out / "behaviour.csv").is_file()
+    # Training wrote its table from the final evaluation's day 1: the same figures.
+    written = pd.read_csv(result.out / "behaviour.csv")
+    assert list(written.columns) == list(table.columns)
+    np.testing.assert_allclose(written.to_numpy(float), table.to_numpy(float), rtol=1e-12)
     assert "Where loaded robots are" in (result.out / "report.md").read_text()
 
 

@@ -147,16 +147,30 @@ def _eval_scenario(scn: Any, horizon: int | None) -> Any:
 
 def evaluate_agent(agent: Any, scenario: Any, days: int, horizon: int | None = None) -> dict:
     """Greedy super-agent days ``1..days`` in the engine: mean orders and distance per day."""
-    from policies.dispatch.superagent import SuperAgentNavigator
+    return _evaluate(agent, scenario, days, horizon)[0]
+
+
+def _evaluate(
+    agent: Any, scenario: Any, days: int, horizon: int | None, behaviour: bool = False
+) -> tuple[dict, Any]:
+    """:func:`evaluate_agent`, and with ``behaviour`` day 1's :func:`loaded_behaviour` table.
+
+    The table comes from the same engine day as the scores (its navigator
+    records where loaded robots are and moves them as the plain one does),
+    so the end of a training run simulates day 1 once, not twice.
+    """
     from policies.dispatch.superagent import _method_class as method_class
     from whsim.engine import DayEngine
 
     scn = _eval_scenario(scenario, horizon)
-    days_run = []
+    days_run, table = [], None
     for day in range(1, int(days) + 1):
         d = method_class(agent.method).from_agent(agent)
-        days_run.append(DayEngine(scn, day, d, SuperAgentNavigator(), skip_idle=False).run())
-    return _day_means(days_run, "eval_")
+        nav = _tracing_navigator(int(scn.fleet.robots))
+        days_run.append(DayEngine(scn, day, d, nav, skip_idle=False).run())
+        if behaviour and day == 1:
+            table = _behaviour_table(nav, days_run[0])
+    return _day_means(days_run, "eval_"), table
 
 
 def loaded_behaviour(agent: Any, scenario: Any, day: int = 1, horizon: int | None = None) -> Any:
@@ -171,11 +185,18 @@ def loaded_behaviour(agent: Any, scenario: Any, day: int = 1, horizon: int | Non
     Returns:
         A pandas frame, one row per robot.
     """
-    import pandas as pd
-
-    from policies.dispatch.superagent import SuperAgentNavigator
     from policies.dispatch.superagent import _method_class as method_class
     from whsim.engine import DayEngine
+
+    scn = _eval_scenario(scenario, horizon)
+    nav = _tracing_navigator(int(scn.fleet.robots))
+    dispatcher = method_class(agent.method).from_agent(agent)
+    return _behaviour_table(nav, DayEngine(scn, day, dispatcher, nav, skip_idle=False).run())
+
+
+def _tracing_navigator(n: int) -> Any:
+    """The ``superagent`` navigator, also counting where loaded robots are (per robot)."""
+    from policies.dispatch.superagent import SuperAgentNavigator
     from whsim.world import NO_ORDER
 
     class _Tracing(SuperAgentNavigator):
@@ -188,17 +209,20 @@ def loaded_behaviour(agent: Any, scenario: Any, day: int = 1, horizon: int | Non
             self.near += loaded & (d <= 2)
             return super().moves(view, goals)
 
-    scn = _eval_scenario(scenario, horizon)
     nav = _Tracing()
-    n = int(scn.fleet.robots)
     nav.ticks, nav.loaded_ticks = 0, np.zeros(n, dtype=np.int64)
     nav.loaded_dist, nav.near = np.zeros(n), np.zeros(n, dtype=np.int64)
-    dispatcher = method_class(agent.method).from_agent(agent)
-    result = DayEngine(scn, day, dispatcher, nav, skip_idle=False).run()
+    return nav
+
+
+def _behaviour_table(nav: Any, result: Any) -> Any:
+    """:func:`loaded_behaviour`'s frame from a day driven by :func:`_tracing_navigator`."""
+    import pandas as pd
+
     loaded = np.maximum(nav.loaded_ticks, 1)
     return pd.DataFrame(
         {
-            "robot": np.arange(1, n + 1),
+            "robot": np.arange(1, len(nav.loaded_ticks) + 1),
             "share_of_ticks_loaded": nav.loaded_ticks / max(nav.ticks, 1),
             "mean_entrance_distance_loaded": np.where(
                 nav.loaded_ticks > 0, nav.loaded_dist / loaded, np.nan
@@ -353,6 +377,7 @@ def train_superagent(
     between = True  # no episode running: the next step starts one with env.reset()
     ep_return, ep_len = 0.0, 0
     obs = None
+    behaviour = None  # the final model's day-1 behaviour table, from its last evaluation
     try:
         while t < s.steps:
             if between:
@@ -400,7 +425,9 @@ def train_superagent(
                 between = True
                 ep_return, ep_len = 0.0, 0
             if s.eval_every and s.eval_days and t % s.eval_every == 0:
-                ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
+                scores, table = _evaluate(agent, scn, s.eval_days, s.eval_horizon, t == s.steps)
+                behaviour = table if table is not None else behaviour
+                ev = {"step": t, **scores}
                 evals.append(ev)
                 log(ev, step=t, kind="eval")
             if progress is not None and (t % 250 == 0 or t == s.steps):
@@ -419,15 +446,15 @@ def train_superagent(
         exc.result = result  # type: ignore[attr-defined]
         raise
     if s.eval_days and (not evals or evals[-1]["step"] != t):
-        ev = {"step": t, **evaluate_agent(agent, scn, s.eval_days, s.eval_horizon)}
-        evals.append(ev)
+        scores, behaviour = _evaluate(agent, scn, s.eval_days, s.eval_horizon, behaviour=True)
+        evals.append({"step": t, **scores})
     if between:
         save_checkpoint()  # else the last checkpoint stays, at the last episode boundary
     save_model()
     csv_log.close()
     tb.close()
     result = TrainResult(t, episodes, evals, sps, out, resume_step=saved_at)
-    write_report(result, s, scn, agent)
+    write_report(result, s, scn, agent, behaviour)
     return result
 
 
@@ -510,8 +537,14 @@ def _command(s: TrainSettings) -> str:
     return " ".join(parts)
 
 
-def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) -> Path:
-    """``report.md``, ``learning_curve.png`` and ``eval.csv`` in the output folder."""
+def write_report(
+    result: TrainResult, s: TrainSettings, scn: Any, agent: Any, behaviour: Any = None
+) -> Path:
+    """``report.md``, ``learning_curve.png``, ``eval.csv`` and ``behaviour.csv`` in the run folder.
+
+    ``behaviour``: day 1's :func:`loaded_behaviour` table for this model when
+    the caller already has it (from the final evaluation); else it is run here.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -602,7 +635,8 @@ def write_report(result: TrainResult, s: TrainSettings, scn: Any, agent: Any) ->
     if s.eval_days:
         from whsim.report.render import markdown_table
 
-        behaviour = loaded_behaviour(agent, scn, 1, s.eval_horizon)
+        if behaviour is None:
+            behaviour = loaded_behaviour(agent, scn, 1, s.eval_horizon)
         atomic_write_csv(out / "behaviour.csv", behaviour, index=False)
         lines += [
             "",
