@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import weakref
 from collections import OrderedDict
 from pathlib import Path
@@ -18,7 +19,14 @@ import pandas as pd
 if TYPE_CHECKING:
     from whsim.metrics import RunResult
 
-__all__ = ["carry_replay", "orders_log_csv", "stage_write", "stage_write_csv", "sync_files"]
+__all__ = [
+    "carry_replay",
+    "csv_rows",
+    "orders_log_csv",
+    "stage_write",
+    "stage_write_csv",
+    "sync_files",
+]
 
 _SYNC_THREADS = 8
 
@@ -99,7 +107,9 @@ def orders_log_csv(run: RunResult) -> str:
         hit = _DAY_CSV.get(id(day))
         if hit is None or hit[0]() is not day:
             frame = day.orders
-            text = frame.to_csv(index=False, header=False, lineterminator="\n")
+            text = csv_rows(frame)
+            if text is None:
+                text = frame.to_csv(index=False, header=False, lineterminator="\n")
             hit = (weakref.ref(day), text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
             _DAY_CSV[id(day)] = hit
             weakref.finalize(day, _forget, id(day), hit[0])
@@ -112,6 +122,63 @@ def orders_log_csv(run: RunResult) -> str:
         return run.orders_log().to_csv(index=False, lineterminator="\n")
     header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
     return header + "".join(chunks)
+
+
+def csv_rows(frame: pd.DataFrame) -> str | None:
+    """``frame.to_csv(index=False, header=False, lineterminator="\n")``, faster, or None.
+
+    The order log is the report's largest table (3,000 rows a day), and
+    pandas turns each float into a numpy string first. This writes the
+    values pandas would hand its :mod:`csv` writer: Python ints and bools,
+    each float as ``str`` (its ``repr``: the very text of numpy's
+    ``astype(str)``, both being the shortest round-trip digits with the same
+    exponent rules; tested on millions of bit patterns), ``""`` for a
+    missing float, strings as they are. Rows are one ``%`` format each when
+    no string needs quoting, else that :mod:`csv` writer with pandas'
+    dialect (``,``, minimal quoting, ``"`` doubled). A frame with another
+    column type, or a missing value outside a float64 column, returns None:
+    the caller writes it with pandas. Tested equal to pandas.
+    """
+    import numpy as np
+
+    names = list(frame.columns)
+    if not names or len(names) != len(set(names)):
+        return None
+    columns: list[list[Any]] = []
+    quoted = len(names) == 1  # the csv writer quotes a row's only field when it is empty
+    for name in names:
+        series = frame[name]
+        dtype = series.dtype
+        if isinstance(dtype, np.dtype) and dtype.kind in "iub":
+            columns.append(series.to_numpy().tolist())
+        elif isinstance(dtype, np.dtype) and dtype == np.float64:
+            values = series.to_numpy()
+            cells: list[Any] = values.tolist()
+            for i in np.flatnonzero(np.isnan(values)).tolist():
+                cells[i] = ""
+            columns.append(cells)
+        elif pd.api.types.is_string_dtype(dtype) and not series.isna().any():
+            cells = series.tolist()
+            if not all(type(c) is str for c in cells):
+                return None
+            quoted = quoted or any(_NEEDS_QUOTES.search(c) for c in set(cells))
+            columns.append(cells)
+        else:
+            return None
+    rows = zip(*columns, strict=True)
+    if quoted:
+        import csv
+        import io
+
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(rows)
+        return buf.getvalue()
+    line = ",".join(["%s"] * len(columns)) + "\n"
+    return "".join([line % row for row in rows])
+
+
+_NEEDS_QUOTES = re.compile(r'[,"\r\n]')
+"""A character that makes the csv writer quote a field (delimiter, quote, line ends)."""
 
 
 def _forget(key: int, ref: Any) -> None:
