@@ -343,6 +343,20 @@ def test_policies_travel_pickled_and_each_day_gets_a_fresh_copy(scenario) -> Non
     assert proc.stdout.decode().strip() == "False"
 
 
+def test_the_pool_starts_before_the_engine_is_imported() -> None:
+    # `whsim compare` starts its WarmPool first thing: importing the sweep must
+    # not import the engine (numba, scipy), or the workers boot a second late.
+    code = "import sys, whsim.sweep; print('whsim.engine' in sys.modules)"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert proc.stdout.decode().strip() == "False"
+
+
+def test_a_warm_pool_worker_warms_up_and_skips_names_that_do_not_resolve() -> None:
+    names = ("asnas", "no-such-policy", "asnas:chainin=true", "ddqn")
+    assert sweep._warm_worker(names) == os.getpid()
+
+
 def test_the_pool_takes_days_in_order_and_the_slowest_pair_first() -> None:
     queue = sweep._LongestFirst([sweep._Task(i, day) for day in (1, 2, 3) for i in range(3)])
     first = [queue.pop() for _ in range(3)]

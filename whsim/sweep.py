@@ -35,17 +35,19 @@ import multiprocessing
 import os
 import pickle
 import signal
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 from policies.base import make_dispatcher, make_navigator
-from whsim.engine import DayEngine, policy_label, resolve_policies, scenario_navigator
 from whsim.errors import WhsimError
-from whsim.metrics import DayResult, RunResult
 
+# The engine (numba, scipy) is imported where a day is prepared or run, not
+# here: ``whsim compare`` starts its WarmPool first thing, and the workers
+# boot while this process imports the engine (see WarmPool).
 if TYPE_CHECKING:
+    from whsim.metrics import DayResult, RunResult
     from whsim.scenario import Scenario
 
 __all__ = [
@@ -66,7 +68,7 @@ Pair = tuple[str | None, str | None]
 
 EXECUTORS: tuple[Executor, ...] = ("serial", "process", "dask")
 
-OnResult = Callable[[int, DayResult], None]
+OnResult = Callable[[int, "DayResult"], None]
 
 
 @dataclass(frozen=True)
@@ -217,6 +219,9 @@ def _prepare_runs(
     Returns:
         The empty run of each pair and its (dispatcher, navigator) as built.
     """
+    from whsim.engine import policy_label, resolve_policies, scenario_navigator
+    from whsim.metrics import RunResult
+
     runs, built = [], []
     default_navigator = scenario_navigator(scenario)
     for dispatcher, navigator in pairs:
@@ -249,6 +254,8 @@ def _pickle_policies(run: RunResult, policies: tuple[Any, Any]) -> bytes:
 def _collect(
     runs: list[RunResult], finished: dict[tuple[int, int], DayResult], *, complete: bool
 ) -> list[RunResult]:
+    from whsim.metrics import RunResult
+
     out = []
     for i, shell in enumerate(runs):
         days = [finished[key] for key in sorted(k for k in finished if k[0] == i)]
@@ -272,6 +279,8 @@ def _simulate_task(work: _Work, task: _Task) -> DayResult:
     A day's policies are a fresh unpickled copy: a day never sees what
     another day left in them, whichever days a worker ran before.
     """
+    from whsim.engine import DayEngine
+
     dispatcher, navigator = pickle.loads(work.policies[task.pair])
     return DayEngine(work.scenario, task.day, dispatcher, navigator).run()
 
@@ -295,6 +304,30 @@ def _init_warm_process() -> None:
     """A :class:`WarmPool` worker's initializer: signals as :func:`_init_process`."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def _warm_worker(dispatchers: tuple[str, ...]) -> int:
+    """A :class:`WarmPool` worker's first job: what every day needs, done before the work exists.
+
+    Imports the engine and the named dispatchers' modules and sets numba up
+    (its first call to any compiled kernel costs half a second), so the
+    first day in this worker costs what any other day does. Nothing here
+    changes a result: a day starts from its unpickled policies whatever was
+    imported before. A name that does not resolve is skipped (the caller
+    reports it when it builds the policies).
+    """
+    import numpy as np
+
+    from policies.base import parse_policy_spec, policy_params
+    from whsim import engine, world_kernel  # noqa: F401 - imported for the workers' first day
+
+    # The signature the world's own calls use (an int64 block of robot rows),
+    # so that this loads the cached machine code and compiles nothing.
+    world_kernel.busy(np.full((world_kernel.N_ROWS, 1), -1, dtype=np.int64))
+    for spec in dispatchers:
+        with contextlib.suppress(Exception):
+            policy_params("dispatcher", parse_policy_spec(spec).name)
+    return os.getpid()
 
 
 _FILE_WORK: tuple[str, _Work] | None = None
@@ -369,9 +402,11 @@ class WarmPool:
 
     Args:
         jobs: Worker processes.
+        dispatchers: Dispatcher specs the sweep will run: each worker imports
+            their modules as it boots (see :func:`_warm_worker`).
     """
 
-    def __init__(self, jobs: int) -> None:
+    def __init__(self, jobs: int, dispatchers: Sequence[str] = ()) -> None:
         self.jobs = int(jobs)
         self._pool = ProcessPoolExecutor(
             max_workers=self.jobs,
@@ -379,8 +414,16 @@ class WarmPool:
             initializer=_init_warm_process,
         )
         # The executor starts a worker per submission while none is idle:
-        # one no-op each boots them all now.
-        self._boot = [self._pool.submit(os.getpid) for _ in range(self.jobs)]
+        # one warm-up each boots them all now, and each worker then imports
+        # what its days need while the caller loads the scenario.
+        # Only as many warm up as there are cores beside this process's:
+        # a warm-up that shares a core with it delays the work it waits for
+        # (measured: with two cores, both workers warming sent the work
+        # later and their first days started later than none warming).
+        warm = min(self.jobs, max(default_jobs() - 1, 1))
+        names = tuple(dispatchers)
+        self._boot = [self._pool.submit(_warm_worker, names) for _ in range(warm)]
+        self._boot += [self._pool.submit(os.getpid) for _ in range(self.jobs - warm)]
         self._ok = False
 
     def run(self, work: _Work, tasks: list[_Task], record) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import contextlib
+import importlib
+import threading
 from pathlib import Path
 from typing import Annotated
 
@@ -83,8 +85,9 @@ def compare(
     core) when there are several; the tables are the same whatever the
     executor.
     """
-    from whsim.report.terminal import print_compare
-    from whsim.sweep import WarmPool, check_pairs, default_jobs
+    # Only what starts the pool is imported before it starts: its workers
+    # boot while this process imports the engine and the report (seconds).
+    from whsim.sweep import WarmPool, default_jobs
 
     executor = _executor(executor, scheduler)
     d_list = [p.strip() for p in policies.split(",") if p.strip()]
@@ -97,8 +100,10 @@ def compare(
     if executor in (None, "process") and n_jobs > 1 and len(pairs) > 1:
         # Several pairs on several cores: the sweep will use a pool (see
         # run_sweep), so its workers boot now, beside the loading below.
-        pool = WarmPool(n_jobs)
+        pool = WarmPool(n_jobs, d_list)
     with pool if pool is not None else contextlib.nullcontext():
+        from whsim.sweep import check_pairs
+
         scn = load(scenario, seed, horizon, days)
         labels = check_pairs(scn, pairs)  # a bad name or parameter fails before the folder
         target = out_dir or default_target(scn.name, "compare")
@@ -111,6 +116,8 @@ def compare(
     if OPTS.json:
         out.print_json(data={"out": str(target), "runs": [run_json(r, target) for r in runs]})
     elif not OPTS.quiet:
+        from whsim.report.terminal import print_compare
+
         print_compare(runs, out, warnings=False)
         out.print(f"Report: {target / 'compare.md'}")
     warn_gridlock(runs, labels=True)
@@ -140,7 +147,6 @@ def _compare_days(
     scn, pairs, labels: list[str], target: Path, executor: str | None, jobs, scheduler, pool
 ) -> list:
     """Run the sweep with a progress bar (or lines); write the comparison, partial on Ctrl-C."""
-    from whsim.report.compare import write_compare
     from whsim.sweep import run_sweep
 
     total = len(pairs) * scn.days
@@ -150,6 +156,14 @@ def _compare_days(
     def on_result(pair: int, day) -> None:
         nonlocal done
         done += 1
+        if done == 1:
+            # The report's modules (pandas: a second of imports) load in a
+            # thread while the workers simulate, once all their work is
+            # sent: neither before it (the GIL would delay it) nor after the
+            # last day, when they would be all that runs.
+            threading.Thread(
+                target=importlib.import_module, args=("whsim.report.compare",), daemon=True
+            ).start()
         progress.advance(task)
         lines(f"{day_line(scn.name, labels[pair], day, scn.days)} [{done}/{total}]")
 
@@ -168,11 +182,15 @@ def _compare_days(
         except KeyboardInterrupt as exc:
             partial = [r for r in getattr(exc, "result", None) or [] if r.days]
             if partial:
+                from whsim.report.compare import write_compare
+
                 write_compare(
                     partial, target, command=command_line(), seeds=seeds_json(scn), force=True
                 )
             raise
     # The figures take seconds per policy: say so, or the log looks stuck.
     lines(f"{scn.name}: all {total} days done; drawing the report", force=True)
+    from whsim.report.compare import write_compare
+
     write_compare(runs, target, command=command_line(), seeds=seeds_json(scn), force=True)
     return runs
