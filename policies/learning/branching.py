@@ -1022,26 +1022,43 @@ def _sparse_relu(x: np.ndarray, layer: nn.Linear, weight_t: np.ndarray) -> torch
 
 
 def _sparse_relu_kernel(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, out: np.ndarray):
-    """:func:`_sparse_relu`'s loop: one row at a time over its nonzero inputs."""
+    """:func:`_sparse_relu`'s loop: one row at a time over its nonzero inputs.
+
+    Four inputs per pass over the output row (one load and store of each
+    sum for four multiply-adds), still added one after another in input
+    order.
+    """
     n_in, n_out = weight_t.shape
     nonzero = np.empty(n_in, dtype=np.int64)
+    acc = np.empty(n_out, dtype=np.float32)
     for r in range(x.shape[0]):
         m = 0
         for k in range(n_in):
             if x[r, k] != 0.0:
                 nonzero[m] = k
                 m += 1
-        row = out[r]
-        row[:] = 0.0
-        for t in range(m):
+        acc[:] = 0.0
+        t = 0
+        while t + 4 <= m:
+            k0, k1, k2, k3 = nonzero[t], nonzero[t + 1], nonzero[t + 2], nonzero[t + 3]
+            v0, v1, v2, v3 = x[r, k0], x[r, k1], x[r, k2], x[r, k3]
+            w0, w1, w2, w3 = weight_t[k0], weight_t[k1], weight_t[k2], weight_t[k3]
+            for j in range(n_out):
+                a = acc[j] + w0[j] * v0
+                a = a + w1[j] * v1
+                a = a + w2[j] * v2
+                acc[j] = a + w3[j] * v3
+            t += 4
+        while t < m:
             k = nonzero[t]
             v = x[r, k]
             w = weight_t[k]
             for j in range(n_out):
-                row[j] += w[j] * v
+                acc[j] += w[j] * v
+            t += 1
         for j in range(n_out):
-            z = bias[j] + row[j]
-            row[j] = z if z > 0.0 else np.float32(0.0)
+            z = bias[j] + acc[j]
+            out[r, j] = z if z > 0.0 else np.float32(0.0)
 
 
 _greedy_kernel: Any = None
