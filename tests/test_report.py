@@ -158,6 +158,32 @@ def test_summary_frame_starts_with_the_summary_columns(two_days: RunResult) -> N
     assert "stalls" in cols[len(SUMMARY_COLUMNS) :]
 
 
+def test_summaries_once_computes_each_run_once_and_hands_out_copies(
+    two_days: RunResult, monkeypatch
+) -> None:
+    from whsim.report.tables import summaries_once
+
+    other = fake_run([fake_day(1, [5, 6], [1, 2])])
+    plain = {id(r): summary_frame(r) for r in (two_days, other)}
+    calls: list[str] = []
+    summary = RunResult.summary
+
+    def counted(run: RunResult) -> pd.DataFrame:
+        calls.append(run.label)
+        return summary(run)
+
+    monkeypatch.setattr(RunResult, "summary", counted)
+    with summaries_once():
+        with summaries_once():  # nested: the same frames
+            first = summary_frame(two_days)
+        first.loc[0, "orders_fulfilled"] = -1  # a caller's change stays its own
+        for run in (two_days, other, two_days):
+            pd.testing.assert_frame_equal(summary_frame(run), plain[id(run)])
+    assert len(calls) == 2
+    summary_frame(two_days)  # outside: computed afresh, the runs may have changed
+    assert len(calls) == 3
+
+
 def test_paired_difference_matches_a_hand_computation() -> None:
     a = fake_run([fake_day(d, [10, 10], f) for d, f in ((1, [10, 0]), (2, [6, 6]), (3, [14, 0]))])
     # b's days come in another order and it has a day a lacks: matched by number.

@@ -76,6 +76,7 @@ from whsim.report.tables import (
     SEED_TABLE_TITLES,
     paired_difference,
     seed_table,
+    summaries_once,
     summary_frame,
 )
 
@@ -317,7 +318,7 @@ def write_compare(
             f"compare: baseline must be a policy index 0..{len(runs) - 1}, got {baseline}"
         )
     out_dir = Path(out_dir)
-    with FolderLock(out_dir):
+    with FolderLock(out_dir), summaries_once():
         _prepare_dir(out_dir, force)
         with staged_folder(out_dir) as stage:
             _write_compare_files(

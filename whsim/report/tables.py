@@ -8,7 +8,9 @@ and ``orders.csv`` are these frames written with :data:`SEED_FLOAT_FORMAT`.
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -28,6 +30,7 @@ __all__ = [
     "paired_difference",
     "seed_table",
     "seed_table_csv",
+    "summaries_once",
     "summary_frame",
 ]
 
@@ -123,11 +126,47 @@ def summary_frame(run: RunResult) -> pd.DataFrame:
 
     Columns start with :data:`whsim.metrics.SUMMARY_COLUMNS` in that order;
     extra columns (stalls, ticks, policy figures) follow in the order the
-    days report them.
+    days report them. Inside :func:`summaries_once`, each run's frame is
+    computed once and a copy returned.
     """
+    if _SUMMARIES is not None:
+        hit = _SUMMARIES.get(id(run))
+        if hit is None:
+            hit = _SUMMARIES[id(run)] = (run, _summary_frame(run))
+        return hit[1].copy()
+    return _summary_frame(run)
+
+
+def _summary_frame(run: RunResult) -> pd.DataFrame:
     df = run.summary()
     extra = [c for c in df.columns if c not in SUMMARY_COLUMNS]
     return df.reindex(columns=[*SUMMARY_COLUMNS, *extra])
+
+
+_SUMMARIES: dict[int, tuple[RunResult, pd.DataFrame]] | None = None
+"""``id(run) -> (run, its summary frame)`` while :func:`summaries_once` is active
+(the run is held, so its id is not reused meanwhile)."""
+
+
+@contextlib.contextmanager
+def summaries_once() -> Iterator[None]:
+    """Within: :func:`summary_frame` computes each run's summary once.
+
+    A comparison asks for each run's summary a dozen times (its own tables,
+    the totals, every paired difference with the baseline, the day totals),
+    and each asks every day for its row: a fifth of writing the report. The
+    runs must not change meanwhile, which holds while one report is written.
+    Nested uses share the outer one's frames.
+    """
+    global _SUMMARIES
+    if _SUMMARIES is not None:
+        yield
+        return
+    _SUMMARIES = {}
+    try:
+        yield
+    finally:
+        _SUMMARIES = None
 
 
 def paired_difference(

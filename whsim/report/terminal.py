@@ -23,7 +23,7 @@ from rich.text import Text
 
 from whsim.report.compare import paired_frame, totals_frame
 from whsim.report.render import banner_text, gridlock_warnings
-from whsim.report.tables import SEED_TABLE_TITLES, seed_table
+from whsim.report.tables import SEED_TABLE_TITLES, seed_table, summaries_once
 
 if TYPE_CHECKING:
     from rich.console import Console
@@ -164,6 +164,11 @@ def print_compare(
     :func:`print_run`.
     """
     runs = list(runs)
+    with summaries_once():
+        _print_compare(runs, console, baseline, warnings)
+
+
+def _print_compare(runs: list[RunResult], console: Console, baseline: int, warnings: bool) -> None:
     for run in runs:
         print_run(run, console, warnings=warnings)
     if not runs:
