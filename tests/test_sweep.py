@@ -140,6 +140,20 @@ def test_a_warm_pool_keeps_finished_days_on_ctrl_c_and_ends_its_workers(
 
 
 @pytest.mark.slow
+def test_a_released_warm_pool_ends_its_workers_and_keeps_the_tables(scenario, serial_runs) -> None:
+    import multiprocessing
+
+    before = set(multiprocessing.active_children())
+    with sweep.WarmPool(2, [d for d, _ in PAIRS]) as pool:
+        runs = run_sweep(scenario, PAIRS, pool=pool)
+        workers = set(multiprocessing.active_children()) - before
+        assert len(workers) == 2
+        pool.release()  # as `whsim compare` does before its report
+        _assert_ended(workers)
+    assert_same_runs(serial_runs, runs)
+
+
+@pytest.mark.slow
 def test_dask_cluster_gives_the_serial_tables(scenario, serial_runs, cluster) -> None:
     runs = run_sweep(scenario, PAIRS, scheduler=cluster.scheduler_address)
     assert_same_runs(serial_runs, runs)

@@ -319,7 +319,7 @@ def _warm_worker(dispatchers: tuple[str, ...]) -> int:
     import numpy as np
 
     from policies.base import parse_policy_spec, policy_params
-    from whsim import engine, world_kernel  # noqa: F401 - imported for the workers' first day
+    from whsim import engine, scenario, world_kernel  # noqa: F401 - for the first day here
 
     # The signature the world's own calls use (an int64 block of robot rows),
     # so that this loads the cached machine code and compiles nothing.
@@ -414,12 +414,12 @@ class WarmPool:
             initializer=_init_warm_process,
         )
         # The executor starts a worker per submission while none is idle:
-        # one warm-up each boots them all now, and each worker then imports
-        # what its days need while the caller loads the scenario.
-        # Only as many warm up as there are cores beside this process's:
-        # a warm-up that shares a core with it delays the work it waits for
-        # (measured: with two cores, both workers warming sent the work
-        # later and their first days started later than none warming).
+        # one job each boots them all now. A warm-up job imports what the
+        # days need while the caller loads the scenario, but only on as many
+        # workers as there are cores beside the caller's: a warm-up sharing
+        # its core delays the work it waits for (measured: with two cores,
+        # both workers warming sent the work later, and their first days
+        # started later, than none warming).
         warm = min(self.jobs, max(default_jobs() - 1, 1))
         names = tuple(dispatchers)
         self._boot = [self._pool.submit(_warm_worker, names) for _ in range(warm)]
@@ -438,12 +438,23 @@ class WarmPool:
             _feed(pool, self.jobs, tasks, record, lambda t: pool.submit(_file_task, path, t))
         self._ok = True
 
+    def release(self) -> None:
+        """End the workers now: the caller's sweeps are done (call before its report).
+
+        They are killed, not asked to exit: they hold nothing to flush (a
+        day counts as done once its result is back here), and an orderly
+        exit takes a worker's interpreter half a second of teardown, which
+        the caller would wait for or share the cores with.
+        """
+        self._ok = True
+        _abort_pool(self._pool)
+
     def __enter__(self) -> WarmPool:
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._ok and exc[0] is None:
-            self._pool.shutdown(wait=True)
+            self._pool.shutdown(wait=True)  # at once after release()
         else:
             _abort_pool(self._pool)
 

@@ -188,6 +188,8 @@ def _compare_days(
                     partial, target, command=command_line(), seeds=seeds_json(scn), force=True
                 )
             raise
+    if pool is not None:
+        pool.release()  # its workers' exit would cost the report half a second
     # The figures take seconds per policy: say so, or the log looks stuck.
     lines(f"{scn.name}: all {total} days done; drawing the report", force=True)
     from whsim.report.compare import write_compare
