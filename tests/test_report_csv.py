@@ -15,8 +15,12 @@ def pandas_rows(frame: pd.DataFrame) -> str:
     return frame.to_csv(index=False, header=False, lineterminator="\n")
 
 
-def test_a_simulated_order_log_is_written_as_pandas_writes_it() -> None:
-    run = simulate(load_scenario("seed-replica", horizon=3_600, days=2), "asnas")
+@pytest.fixture(scope="module")
+def run():
+    return simulate(load_scenario("seed-replica", horizon=3_600, days=2), "asnas")
+
+
+def test_a_simulated_order_log_is_written_as_pandas_writes_it(run) -> None:
     for day in run.days:
         assert day.orders["pickup"].isna().any()  # orders still waiting: missing floats
         assert csv_rows(day.orders) == pandas_rows(day.orders)
@@ -71,3 +75,24 @@ def test_floats_are_written_with_the_digits_numpy_gives_pandas() -> None:
 )
 def test_other_columns_are_left_to_pandas(frame: pd.DataFrame) -> None:
     assert csv_rows(frame) is None
+
+
+def test_compare_turns_days_into_csv_rows_as_they_arrive(run, monkeypatch) -> None:
+    from whsim.cli.compare import _ReportPrep
+    from whsim.report import staging
+
+    prep = _ReportPrep()
+    for day in run.days:
+        prep.add(day)
+    prep.close()
+    assert all(staging._DAY_CSV[id(day)][0]() is day for day in run.days)
+    assert orders_log_csv(run) == run.orders_log().to_csv(index=False, lineterminator="\n")
+
+    def broken(day) -> None:
+        raise RuntimeError("no rows")
+
+    monkeypatch.setattr(staging, "cache_orders_csv", broken)
+    prep = _ReportPrep()
+    for day in run.days:
+        prep.add(day)
+    prep.close()  # returns: the report makes the rows itself

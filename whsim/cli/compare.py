@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import contextlib
-import importlib
+import queue
 import threading
 from pathlib import Path
 from typing import Annotated
@@ -152,18 +152,12 @@ def _compare_days(
     total = len(pairs) * scn.days
     lines = ProgressLines()
     done = 0
+    prep = _ReportPrep()
 
     def on_result(pair: int, day) -> None:
         nonlocal done
         done += 1
-        if done == 1:
-            # The report's modules (pandas: a second of imports) load in a
-            # thread while the workers simulate, once all their work is
-            # sent: neither before it (the GIL would delay it) nor after the
-            # last day, when they would be all that runs.
-            threading.Thread(
-                target=importlib.import_module, args=("whsim.report.compare",), daemon=True
-            ).start()
+        prep.add(day)
         progress.advance(task)
         lines(f"{day_line(scn.name, labels[pair], day, scn.days)} [{done}/{total}]")
 
@@ -180,6 +174,7 @@ def _compare_days(
                 pool=pool,
             )
         except KeyboardInterrupt as exc:
+            prep.close()
             partial = [r for r in getattr(exc, "result", None) or [] if r.days]
             if partial:
                 from whsim.report.compare import write_compare
@@ -192,7 +187,49 @@ def _compare_days(
         pool.release()  # its workers' exit would cost the report half a second
     # The figures take seconds per policy: say so, or the log looks stuck.
     lines(f"{scn.name}: all {total} days done; drawing the report", force=True)
+    prep.close()
     from whsim.report.compare import write_compare
 
     write_compare(runs, target, command=command_line(), seeds=seeds_json(scn), force=True)
     return runs
+
+
+class _ReportPrep:
+    """The report's groundwork, done in a thread while the workers simulate.
+
+    This process only waits for days meanwhile, so a thread imports the
+    report's modules (pandas: a second) and turns each finished day's order
+    log into CSV rows (:func:`whsim.report.staging.cache_orders_csv`, the
+    report's largest table), starting with the first day back: by then all
+    the first work is sent, so the GIL it takes delays none of it. The
+    report uses whatever is done and makes the rest; so it does after an
+    error here, which it then raises itself.
+    """
+
+    def __init__(self) -> None:
+        self._days: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+
+    def add(self, day) -> None:
+        """Queue a finished day (the first one starts the thread)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
+        self._days.put(day)
+
+    def close(self) -> None:
+        """Wait for the queued days (call before writing the report)."""
+        if self._thread is not None:
+            self._days.put(None)
+            self._thread.join()
+            self._thread = None
+
+    def _run(self) -> None:
+        try:
+            from whsim.report.staging import cache_orders_csv
+
+            while (day := self._days.get()) is not None:
+                cache_orders_csv(day)
+        except Exception:  # the report makes what is missing, and raises the error itself
+            while self._days.get() is not None:  # let close() return
+                pass

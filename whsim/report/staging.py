@@ -17,9 +17,10 @@ from typing import TYPE_CHECKING, Any
 import pandas as pd
 
 if TYPE_CHECKING:
-    from whsim.metrics import RunResult
+    from whsim.metrics import DayResult, RunResult
 
 __all__ = [
+    "cache_orders_csv",
     "carry_replay",
     "csv_rows",
     "orders_log_csv",
@@ -104,24 +105,39 @@ def orders_log_csv(run: RunResult) -> str:
         return pd.DataFrame(columns=ORDER_LOG_COLUMNS).to_csv(index=False, lineterminator="\n")
     chunks, kinds = [], set()
     for day in run.days:
-        hit = _DAY_CSV.get(id(day))
-        if hit is None or hit[0]() is not day:
-            frame = day.orders
-            text = csv_rows(frame)
-            if text is None:
-                text = frame.to_csv(index=False, header=False, lineterminator="\n")
-            hit = (weakref.ref(day), text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
-            _DAY_CSV[id(day)] = hit
-            weakref.finalize(day, _forget, id(day), hit[0])
-            while len(_DAY_CSV) > _DAY_CSV_MAX:
-                _DAY_CSV.popitem(last=False)
-        _DAY_CSV.move_to_end(id(day))
+        hit = _day_chunk(day)
         chunks.append(hit[1])
         kinds.add(hit[2])
     if len(kinds) != 1:
         return run.orders_log().to_csv(index=False, lineterminator="\n")
     header = ",".join(c.split(":", 1)[0] for c in next(iter(kinds))) + "\n"
     return header + "".join(chunks)
+
+
+def cache_orders_csv(day: DayResult) -> None:
+    """Turn a finished day's order log into its CSV rows now, for :func:`orders_log_csv`.
+
+    ``whsim compare`` calls it as the days arrive, while its workers
+    simulate the others, so that its report does not start with all of them.
+    """
+    _day_chunk(day)
+
+
+def _day_chunk(day: DayResult) -> tuple[Any, str, tuple[str, ...]]:
+    """The day's cache entry: (weak reference, CSV rows, column types); made if missing."""
+    hit = _DAY_CSV.get(id(day))
+    if hit is None or hit[0]() is not day:
+        frame = day.orders
+        text = csv_rows(frame)
+        if text is None:
+            text = frame.to_csv(index=False, header=False, lineterminator="\n")
+        hit = (weakref.ref(day), text, tuple(f"{c}:{t}" for c, t in frame.dtypes.items()))
+        _DAY_CSV[id(day)] = hit
+        weakref.finalize(day, _forget, id(day), hit[0])
+        while len(_DAY_CSV) > _DAY_CSV_MAX:
+            _DAY_CSV.popitem(last=False)
+    _DAY_CSV.move_to_end(id(day))
+    return hit
 
 
 def csv_rows(frame: pd.DataFrame) -> str | None:
