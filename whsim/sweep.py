@@ -309,9 +309,10 @@ def _init_warm_process() -> None:
 def _warm_worker(dispatchers: tuple[str, ...]) -> int:
     """A :class:`WarmPool` worker's first job: what every day needs, done before the work exists.
 
-    Imports the engine and the named dispatchers' modules and sets numba up
-    (its first call to any compiled kernel costs half a second), so the
-    first day in this worker costs what any other day does. Nothing here
+    Imports the engine, the scenario models and the named dispatchers'
+    modules and sets numba up (its first call to any compiled kernel costs
+    half a second), so that the first day here only loads its kernels from
+    numba's cache (a fifth of a second per policy). Nothing here
     changes a result: a day starts from its unpickled policies whatever was
     imported before. A name that does not resolve is skipped (the caller
     reports it when it builds the policies).
