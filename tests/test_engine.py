@@ -236,3 +236,40 @@ def test_run_until_then_run_equals_one_run():
         assert e.now == t
     assert_same_day(e.run(), new_engine(sc, 1).run())
     assert_same_day(e.result(), day("seed-replica-congested"))
+
+
+class _InterruptedKernel:
+    """A dispatcher whose call into a compiled kernel is hit by Ctrl-C at tick ``at``.
+
+    numba reports a ``KeyboardInterrupt`` raised while compiled code calls back
+    into Python (to unpickle a constant) as a ``SystemError`` caused by it.
+    """
+
+    name = "interrupted-kernel"
+
+    def __init__(self, at: int, cause: BaseException) -> None:
+        self.at, self.cause, self.calls = at, cause, 0
+
+    def reset(self, view, rng, context) -> None:
+        self.calls = 0
+
+    def assign(self, view) -> np.ndarray:
+        self.calls += 1
+        if self.calls == self.at:
+            try:
+                raise self.cause
+            except BaseException as exc:
+                raise SystemError("CPUDispatcher returned a result with an exception set") from exc
+        return np.full(view.n_robots, -1, dtype=np.int64)
+
+
+def test_ctrl_c_inside_a_compiled_kernel_stops_the_day_as_an_interrupt() -> None:
+    sc = scenario("seed-replica", 2_000, None)
+    _, n_spec = resolve_policies(sc, None)
+    engine = DayEngine(sc, 1, _InterruptedKernel(5, KeyboardInterrupt()), make_navigator(n_spec))
+    with pytest.raises(KeyboardInterrupt):
+        engine.run()
+    # Any other SystemError stays what it is.
+    other = DayEngine(sc, 1, _InterruptedKernel(5, ValueError("bad")), make_navigator(n_spec))
+    with pytest.raises(SystemError):
+        other.run()

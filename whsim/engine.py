@@ -97,6 +97,21 @@ __all__ = [
 ]
 
 
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The ``KeyboardInterrupt`` among ``exc``'s causes and contexts, or None."""
+    seen: set[int] = set()
+    stack: list[BaseException | None] = [exc.__cause__, exc.__context__]
+    while stack:
+        e = stack.pop()
+        if e is None or id(e) in seen:
+            continue
+        if isinstance(e, KeyboardInterrupt):
+            return e
+        seen.add(id(e))
+        stack += [e.__cause__, e.__context__]
+    return None
+
+
 class DayEngine:
     """One simulated day of a scenario under a dispatcher and a navigator.
 
@@ -317,9 +332,24 @@ class DayEngine:
         return self.env.now
 
     def run_until(self, t: float) -> None:
-        """Advance the day to time ``t`` (at most the horizon)."""
+        """Advance the day to time ``t`` (at most the horizon).
+
+        Raises:
+            KeyboardInterrupt: On Ctrl-C (or SIGTERM's
+                :class:`~whsim.cli.common.Terminated`), also when it lands
+                while a compiled kernel calls back into Python: numba reports
+                that as a ``SystemError`` caused by the interrupt, which is
+                raised here as the interrupt itself, so the run stops as an
+                interrupted one.
+        """
         start = _time.perf_counter()
-        self.env.run(until=min(t, self.horizon))
+        try:
+            self.env.run(until=min(t, self.horizon))
+        except SystemError as exc:
+            interrupt = _interrupt_behind(exc)
+            if interrupt is None:
+                raise
+            raise interrupt.with_traceback(interrupt.__traceback__) from None
         self._wall += _time.perf_counter() - start
 
     def run(self) -> DayResult:
