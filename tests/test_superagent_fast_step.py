@@ -185,7 +185,9 @@ def test_compiled_td_loss_grad_equals_the_numpy_reference(heads: list[int], hube
             weights=np.ones(b, np.float32),
         )
         got = branching._td_loss_grad(out, target_next, heads, offsets, batch, 0.99, huber)
-        want = branching._td_loss_grad_np(out, target_next, heads, offsets, batch, 0.99, huber)
+        want = branching._td_loss_grad(
+            out, target_next, heads, offsets, batch, 0.99, huber, compiled=False
+        )
         for g, w in zip(got, want, strict=True):
             assert g.dtype == w.dtype == np.float32
             np.testing.assert_array_equal(g, w)

@@ -226,6 +226,7 @@ def _td_loss_grad(
     batch: Batch,
     gamma: float,
     huber: bool,
+    compiled: bool = True,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The taken actions' Q, the per-entry loss and its gradient on the online output.
 
@@ -233,11 +234,12 @@ def _td_loss_grad(
     ``next_obs`` (rows ``B:``), ``target_next`` the target network's on
     ``next_obs``. Returns ``q`` and ``loss`` ``(B, heads)`` and the gradient
     of the mean loss with respect to ``out[:B]`` (zero outside the taken
-    columns). Compiled (:func:`_td_kernel`) where numba is installed;
-    :func:`_td_loss_grad_np` is the reference it is tested against.
+    columns). Compiled (:func:`_td_kernel`) where numba is installed; the
+    numpy code below (``compiled=False``: ATen's formulas, op for op, in
+    float32) is the reference it is tested against.
     """
     b = len(batch.rewards)
-    if _td_kernel is not None:
+    if compiled and _td_kernel is not None:
         q = np.empty((b, len(heads)), dtype=np.float32)
         loss = np.empty_like(q)
         grad = np.zeros((b, out.shape[1]), dtype=np.float32)
@@ -248,20 +250,6 @@ def _td_loss_grad(
             np.float32(gamma), huber, q, loss, grad,
         )  # fmt: skip
         return q, loss, grad
-    return _td_loss_grad_np(out, target_next, heads, offsets, batch, gamma, huber)
-
-
-def _td_loss_grad_np(
-    out: np.ndarray,
-    target_next: np.ndarray,
-    heads: Sequence[int],
-    offsets: np.ndarray,
-    batch: Batch,
-    gamma: float,
-    huber: bool,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_td_loss_grad` in numpy: ATen's formulas, op for op, in float32."""
-    b = len(batch.rewards)
     q_all, online_next = out[:b], out[b:]
     y = _double_dqn_targets_np(
         online_next, target_next, heads, batch.rewards, batch.terminated, gamma
@@ -298,7 +286,7 @@ def _td_kernel_py(
     loss: np.ndarray,
     grad: np.ndarray,
 ) -> None:
-    """:func:`_td_loss_grad_np` as one loop (compiled to :func:`_td_kernel`).
+    """:func:`_td_loss_grad`'s numpy reference as one loop (compiled to :func:`_td_kernel`).
 
     Every operation is a float32 one in the reference's order (no fast-math:
     the same roundings); argmax ties and NaNs go to the lowest index.
@@ -1064,7 +1052,7 @@ def _sparse_relu_kernel(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, o
 _greedy_kernel: Any = None
 _td_kernel: Any = None
 _sparse_kernel: Any = None
-try:  # compiled; the numpy paths (SuperAgent._greedy_mlp, _td_loss_grad_np) are the fallback
+try:  # compiled; the numpy paths (SuperAgent._greedy_mlp, _td_loss_grad) are the fallback
     from numba import njit
 
     _greedy_kernel = njit(cache=True, fastmath={"reassoc", "contract"})(_greedy_mlp_kernel)
