@@ -202,6 +202,25 @@ def test_puppet_assignment_and_obs(seed_layout: Layout) -> None:
     assert g.shape == (7, 6, 10) and g[0, 1, 4] == 1 and g[4, 2, 4] == 1 and g[5, 0, 4] == 1
 
 
+def test_compiled_flat_obs_equals_the_numpy_encoding() -> None:
+    """The compiled flat encoder writes what the numpy code writes, step after step
+    (robots loaded and empty, orders waiting and taken), also into a reused buffer."""
+    env = DispatchEnv(load_scenario("seed-replica"), "m1", episode_steps=400)
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    buf = np.full(env.observation_space.shape, 7.0, dtype=np.float32)
+    loaded = waiting = 0
+    for _ in range(400):
+        env.step(rng.integers(0, len(Action), env.n_robots))
+        view = env.world.view
+        want = encode_obs(view, "flat", compiled=False)
+        assert np.array_equal(encode_obs(view, "flat"), want)
+        assert np.array_equal(encode_obs(view, "flat", out=buf), want)
+        loaded += int(np.any(view.robot_load != -1))
+        waiting += int(np.any(view.cell_order != -1))
+    assert loaded > 0 and waiting > 0  # both parts of the vector were exercised
+
+
 # --------------------------------------------------------------- networks
 def test_split_and_joint_network_shapes() -> None:
     x = torch.zeros(3, 155)

@@ -203,7 +203,89 @@ def test_sparse_first_layer_equals_the_dense_product(density: float) -> None:
     layer = torch.nn.Linear(40, 24)
     x = np.where(rng.random((12, 40)) < density, rng.normal(size=(12, 40)), 0.0)
     x = x.astype(np.float32)  # any values, not only 0/1
-    got = branching._sparse_relu(x, layer, np.ascontiguousarray(layer.weight.detach().numpy().T))
+    weight_t = np.ascontiguousarray(layer.weight.detach().numpy().T)
+    got = branching._sparse_relu(x, weight_t, layer.bias.detach().numpy())
     with torch.no_grad():
         want = torch.relu(layer(torch.from_numpy(x)))
     torch.testing.assert_close(got, want, rtol=1e-6, atol=1e-6)
+
+
+@pytest.mark.parametrize("ratio", [0.1, 0.5, 0.6, 0.99, 1.0, 1.01, 2.0, 10.0])
+def test_clip_grad_norm_equals_torch(ratio: float) -> None:
+    """The fast clipping leaves or scales the gradients as ``clip_grad_norm_`` does,
+    with ``max_norm`` below, at and above the gradients' norm (the compiled bound
+    skips torch's norm only at ``max_norm`` twice the norm or more)."""
+    from policies.learning import branching
+
+    gen = torch.Generator().manual_seed(int(ratio * 100))
+    shapes = [(32, 23), (32,), (16, 32), (16,), (10, 16), (10,)]
+    grads = [torch.randn(s, generator=gen) for s in shapes]
+    norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])))
+    max_norm = norm / ratio
+    params = [torch.nn.Parameter(torch.zeros(s)) for s in shapes]
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g.clone()
+    torch.nn.utils.clip_grad_norm_(params, max_norm)
+    flat = tuple(g.numpy().reshape(-1) for g in grads)
+    branching._clip_grad_norm(grads, flat, max_norm)
+    for p, g in zip(params, grads, strict=True):
+        assert torch.equal(p.grad, g)
+
+
+def test_clip_grad_norm_with_a_nan_gradient_takes_torchs_path() -> None:
+    from policies.learning import branching
+
+    grads = [torch.ones(4), torch.tensor([1.0, float("nan")])]
+    params = [torch.nn.Parameter(torch.zeros(4)), torch.nn.Parameter(torch.zeros(2))]
+    for p, g in zip(params, grads, strict=True):
+        p.grad = g.clone()
+    torch.nn.utils.clip_grad_norm_(params, 10.0)
+    branching._clip_grad_norm(grads, tuple(g.numpy() for g in grads), 10.0)
+    for p, g in zip(params, grads, strict=True):
+        torch.testing.assert_close(p.grad, g, equal_nan=True, rtol=0, atol=0)
+
+
+def test_adam_step_counts_stay_right_between_fast_and_torch_steps() -> None:
+    """The fast Adam step counts every parameter's step with one add on shared
+    storage; ``opt.step()`` (the autograd path) in between and a save/load round
+    trip keep every count and weight as with torch's optimizer alone."""
+    fast = _filled_agent([5, 5], (23,))
+    ref = copy.deepcopy(fast)
+    plan = ((fast.train_step, 5), (fast.train_step_autograd, 3), (fast.train_step, 4))
+    for step, n in plan:
+        for _ in range(n):
+            batch = fast.buffer.sample(fast.config.batch_size)
+            ref.buffer.sample(ref.config.batch_size)
+            assert step(batch) == ref.train_step_autograd(batch)
+    counts = [float(s["step"]) for s in fast.optimizer.state_dict()["state"].values()]
+    assert counts == [12.0] * 6
+    # A reloaded optimizer state continues as the one it was saved from.
+    copy_ = _filled_agent([5, 5], (23,))
+    copy_.online.load_state_dict(fast.online.state_dict())
+    copy_.optimizer.load_state_dict(fast.optimizer.state_dict())
+    for _ in range(3):
+        batch = fast.buffer.sample(fast.config.batch_size)
+        assert copy_.train_step(batch) == ref.train_step_autograd(batch)
+    for a, b in zip(copy_.online.parameters(), ref.online.parameters(), strict=True):
+        assert torch.equal(a, b)
+    counts = [float(s["step"]) for s in copy_.optimizer.state_dict()["state"].values()]
+    assert counts == [15.0] * 6
+
+
+@pytest.mark.parametrize("density", [0.0, 0.1, 0.5, 1.0])
+@pytest.mark.parametrize("values", ["binary", "real"])
+def test_sparse_weight_gradient_equals_the_product(density: float, values: str) -> None:
+    from policies.learning import branching
+
+    if branching._wgrad_kernel is None:
+        pytest.skip("numba is not installed: the dense product runs")
+    rng = np.random.default_rng(int(density * 10))
+    for _ in range(10):
+        g = rng.normal(size=(64, 40)).astype(np.float32)
+        x = (rng.random((64, 23)) < density).astype(np.float32)
+        if values == "real":
+            x *= rng.normal(size=x.shape).astype(np.float32)
+        out = np.full((40, 23), np.nan, dtype=np.float32)
+        branching._sparse_weight_grad(g, x, np.empty((23, 40), np.float32), out)
+        want = torch.mm(torch.from_numpy(g).t(), torch.from_numpy(x)).numpy()
+        np.testing.assert_array_equal(out, want)

@@ -101,7 +101,9 @@ def obs_shape(layout: Layout, n_robots: int, obs: str) -> tuple[int, ...]:
     raise ValueError(f"obs must be 'flat' or 'grid', got {obs!r}")
 
 
-def encode_obs(view: WorldView, obs: str, out: np.ndarray | None = None) -> np.ndarray:
+def encode_obs(
+    view: WorldView, obs: str, out: np.ndarray | None = None, compiled: bool = True
+) -> np.ndarray:
     """The super-agent's observation of the world, float32 in [0, 1].
 
     * ``"flat"`` (the seed's "flattened state vector"): for each robot a
@@ -112,10 +114,19 @@ def encode_obs(view: WorldView, obs: str, out: np.ndarray | None = None) -> np.n
       image: plane ``i`` marks robot ``i``'s square, plane ``n + i`` marks it
       again when robot ``i`` is loaded, then the waiting orders, the entrances
       and the free squares.
+
+    The flat vector is written by one compiled loop (:func:`_encode_flat`)
+    where numba is installed (the Dispatch-v0 env encodes every step);
+    ``compiled=False`` runs the numpy code it is tested against.
     """
     layout = view.layout
     n = view.n_robots
     cells = view.robot_cell
+    if obs == "flat" and compiled and _COMPILED:
+        c = layout.n_cells
+        x = np.empty((n + 1) * c + n, dtype=np.float32) if out is None else out
+        _encode_flat(cells, view.robot_load, view.cell_order, c, x)
+        return x
     loaded = view.robot_load != NO_ORDER
     waiting = view.cell_order != NO_ORDER
     if obs == "flat":
@@ -206,11 +217,26 @@ def _puppet(cells, moves, neighbors, cell_order, robot_load, n_waiting, out):
     return True
 
 
+def _encode_flat(cells, robot_load, cell_order, n_cells, out):
+    """:func:`encode_obs`'s flat vector as one loop, into ``out``."""
+    n = cells.shape[0]
+    out[:] = 0.0
+    for i in range(n):
+        out[i * n_cells + cells[i]] = 1.0
+        if robot_load[i] != NO_ORDER:
+            out[n * n_cells + i] = 1.0
+    base = n * n_cells + n
+    for k in range(n_cells):
+        if cell_order[k] != NO_ORDER:
+            out[base + k] = 1.0
+
+
 _COMPILED = False
-try:  # compiled: the Dispatch-v0 env calls it every step
+try:  # compiled: the Dispatch-v0 env calls them every step
     from numba import njit
 
     _puppet = njit(cache=True)(_puppet)
+    _encode_flat = njit(cache=True)(_encode_flat)
     _COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass

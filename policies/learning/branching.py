@@ -50,7 +50,7 @@ from __future__ import annotations
 import io
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -350,36 +350,22 @@ def _fused_adam_step(opt: torch.optim.Optimizer) -> None:
     per-call checks) costs more than the fused kernel itself on these small
     networks. This runs what ``torch.optim.adam._fused_adam`` runs for one
     CPU float32 group (count the step, one ``_fused_adam_`` call), bit for
-    bit; anything else (no state yet, another group layout or option, a
-    parameter without a gradient) goes through ``opt.step()``.
+    bit, with the tensor lists of :func:`_fused_adam_plan`; anything else (no
+    state yet, another group layout or option, a parameter without a
+    gradient) goes through ``opt.step()``.
     """
-    groups = opt.param_groups
-    group = groups[0]
-    params = group["params"]
-    state = opt.state
-    plain = (
-        len(groups) == 1
-        and isinstance(opt, torch.optim.Adam)
-        and group.get("fused")
-        and not group.get("amsgrad")
-        and not group.get("maximize")
-        and not group.get("decoupled_weight_decay", False)
-        and not group.get("capturable")
-        and not group.get("differentiable")
-        and isinstance(group["lr"], float)
-        and all(p.grad is not None and p in state for p in params)
-    )
-    if not plain:
+    plan = _fused_adam_plan(opt)
+    if plan is None:
         opt.step()
         return
-    steps = [state[p]["step"] for p in params]
-    torch._foreach_add_(steps, 1)
+    group, steps_base, params, grads, exp_avgs, exp_avg_sqs, steps = plan
+    steps_base.add_(1)  # every parameter's step count: one add (torch adds 1 to each)
     beta1, beta2 = group["betas"]
     torch._fused_adam_(
         params,
-        [p.grad for p in params],
-        [state[p]["exp_avg"] for p in params],
-        [state[p]["exp_avg_sq"] for p in params],
+        grads,
+        exp_avgs,
+        exp_avg_sqs,
         [],
         steps,
         amsgrad=False,
@@ -392,6 +378,133 @@ def _fused_adam_step(opt: torch.optim.Optimizer) -> None:
         grad_scale=None,
         found_inf=None,
     )
+
+
+def _fused_adam_plan(opt: torch.optim.Optimizer) -> tuple | None:
+    """The tensor lists :func:`_fused_adam_step` passes to ``_fused_adam_``, or None.
+
+    None unless the optimizer is one plain fused Adam group whose every
+    parameter has a gradient and a state. The lists are kept on the
+    optimizer while its state, its parameter list, the step tensors and the
+    gradients stay the same objects (``load_state_dict`` replaces the state;
+    ``zero_grad(set_to_none=True)`` drops the gradients).
+
+    The step counts become 0-dim views of one tensor (``steps_base``), so one
+    ``add_`` counts the step of every parameter. Each parameter keeps its own
+    count (an ``opt.step()`` in between adds 1 to each view, as it would to
+    separate tensors), and a saved state holds the same values.
+    """
+    groups = opt.param_groups
+    if len(groups) != 1 or not isinstance(opt, torch.optim.Adam):
+        return None
+    group = groups[0]
+    if not (
+        group.get("fused")
+        and not group.get("amsgrad")
+        and not group.get("maximize")
+        and not group.get("decoupled_weight_decay", False)
+        and not group.get("capturable")
+        and not group.get("differentiable")
+        and isinstance(group["lr"], float)
+    ):
+        return None
+    params = group["params"]
+    state = opt.state
+    cached = opt.__dict__.get("_whsim_fused_plan")
+    if cached is not None and cached[0] is state and cached[1] is params:
+        dicts, plan = cached[2], cached[3]
+        grads, steps = plan[3], plan[6]
+        if (
+            len(params) == len(grads)
+            and all(p.grad is g for p, g in zip(params, grads, strict=True))
+            and all(d.get("step") is s for d, s in zip(dicts, steps, strict=True))
+        ):
+            return plan
+    if not all(p.grad is not None and p in state for p in params):
+        return None
+    dicts = [state[p] for p in params]
+    old = [d["step"] for d in dicts]
+    if not all(
+        isinstance(s, torch.Tensor) and s.dim() == 0 and s.dtype == old[0].dtype for s in old
+    ):
+        return None
+    steps_base = torch.stack(old)
+    steps = [steps_base[i] for i in range(len(old))]
+    for d, s in zip(dicts, steps, strict=True):
+        d["step"] = s
+    plan = (
+        group,
+        steps_base,
+        params,
+        [p.grad for p in params],
+        [d["exp_avg"] for d in dicts],
+        [d["exp_avg_sq"] for d in dicts],
+        steps,
+    )
+    opt.__dict__["_whsim_fused_plan"] = (state, params, dicts, plan)
+    return plan
+
+
+def _clip_grad_norm(grads: list[torch.Tensor], flat: tuple, max_norm: float) -> None:
+    """``nn.utils.clip_grad_norm_(params, max_norm)`` on the gradients ``grads``, bit for bit.
+
+    ``flat`` holds 1-D numpy views of ``grads``. A compiled float64 sum of
+    squares (:func:`_sum_squares_kernel`) bounds the norm first: at most half
+    of ``max_norm`` (the super-agent's norms stay far below its 10), no
+    float32 rounding brings ``clip_grad_norm_``'s norm up to ``max_norm``,
+    so its coefficient is above 1 and clamped to 1: the gradients stay as
+    they are, as here. Otherwise (a NaN or inf included) this runs
+    ``clip_grad_norm_``'s arithmetic: ``_foreach_norm``, the norm of the
+    norms, ``max / (norm + 1e-6)`` in float32, clamped at 1, and a multiply
+    unless that is 1.
+    """
+    if _sum_squares is not None and _sum_squares(flat) <= 0.25 * max_norm * max_norm:
+        return
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
+    # clip_grad_norm_'s coefficient in float32: max * (1 / (norm + 1e-6)).
+    coef = np.float32(max_norm) * (np.float32(1.0) / (total.numpy() + np.float32(1e-6)))
+    # clamp(max=1): a factor of 1 leaves the gradients as they are; a NaN factor
+    # (a NaN gradient) makes them all NaN, as clip_grad_norm_'s multiply does.
+    if not coef >= 1.0:
+        torch._foreach_mul_(grads, float(coef))
+
+
+def _sum_squares_kernel(arrays: tuple) -> float:
+    """The sum of the squares of every entry of ``arrays`` (1-D float32), in float64."""
+    total = 0.0
+    for a in arrays:
+        for i in range(a.shape[0]):  # an index loop: compiled to vector lanes
+            v = np.float64(a[i])
+            total += v * v
+    return total
+
+
+@dataclass(frozen=True, slots=True)
+class _MLPPlan:
+    """The tensors a fast MLP gradient step reads (see ``SuperAgent._mlp_plan``).
+
+    ``weights`` / ``biases`` are detached views of the online layers'
+    parameters, ``weights_t`` their transposes (``F.linear``'s operand), the
+    ``_np`` lists numpy views of the biases; ``target_*`` the same for the
+    target network; ``grads`` the online parameters' ``.grad`` tensors
+    (weight, bias per layer), ``grads_np`` their 1-D numpy views and
+    ``scratch`` the transposed first-layer weight gradient of
+    :func:`_sparse_weight_grad`.
+    """
+
+    layers: list[nn.Linear]
+    target: list[nn.Linear]
+    weights: list[torch.Tensor]
+    weights_t: list[torch.Tensor]
+    biases: list[torch.Tensor]
+    biases_np: list[np.ndarray]
+    target_weights_t: list[torch.Tensor]
+    target_biases: list[torch.Tensor]
+    target_biases_np: list[np.ndarray]
+    offsets: np.ndarray
+    grads: list[torch.Tensor]
+    grads_np: tuple
+    scratch: np.ndarray
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Optimizer:
@@ -657,13 +770,16 @@ class SuperAgent:
           so the rows come out as in two passes);
         * a mostly-zero input (the env's one-hot observations) enters the
           first hidden layer through its nonzero entries only
-          (:func:`_sparse_relu`), a third of the products' work;
+          (:func:`_sparse_relu`), a third of the products' work, and so does
+          that layer's weight gradient (:func:`_sparse_weight_grad`);
         * the work on the ``(B, heads)`` outputs (Double-DQN targets, Huber or
           MSE gradient, the scatter into the taken columns) is one compiled
           loop with ATen's float32 formulas (:func:`_td_loss_grad`);
-        * clipping keeps ``clip_grad_norm_``'s arithmetic (``_foreach_norm``,
-          the norm of the norms, ``max / (norm + 1e-6)`` clamped at 1) and
-          skips the multiply by 1.
+        * clipping (:func:`_clip_grad_norm`) keeps ``clip_grad_norm_``'s
+          arithmetic where it can change a gradient and skips it where a
+          compiled bound on the norm shows it cannot;
+        * the fused Adam update is one kernel call on kept tensor lists
+          (:func:`_fused_adam_step`).
 
         The weights, the optimizer moments, the loss and the mean Q equal
         autograd's bit for bit on this machine's MKL, at the training sizes
@@ -671,59 +787,58 @@ class SuperAgent:
         (``tests/test_superagent_fast_step.py``).
         """
         cfg = self.config
-        layers, target, offsets, grads = self._mlp_plan()
+        plan = self._mlp_plan()
+        layers, grads = plan.layers, plan.grads
         b = len(batch.rewards)
         obs = np.asarray(batch.obs, dtype=np.float32).reshape(b, -1)
         nxt = np.asarray(batch.next_obs, dtype=np.float32).reshape(b, -1)
         last = len(layers) - 1
-        x = np.concatenate((obs, nxt))
+        both = np.concatenate((obs, nxt))
         # A sparse input (the flat and grid observations are mostly zeros) enters
-        # the first hidden layer through its nonzero entries only (_sparse_relu).
-        sparse = _sparse_kernel is not None and last > 0 and 4 * np.count_nonzero(x) <= x.size
-        with torch.no_grad():
-            # Each layer's input, obs rows first: the backward pass reads rows [:b].
-            inputs = [torch.from_numpy(x)]
-            h_t = torch.from_numpy(nxt)
-            if sparse:
-                inputs.append(_sparse_relu(x, layers[0], self._transposed(layers[0], fresh=True)))
-                h_t = _sparse_relu(nxt, target[0], self._transposed(target[0]))
-            for k in range(len(inputs) - 1, len(layers)):
-                h = torch.addmm(layers[k].bias, inputs[-1], layers[k].weight.t())
-                if k < last:
-                    inputs.append(h.relu_())
-            for k in range(1 if sparse else 0, len(target)):
-                h_t = torch.addmm(target[k].bias, h_t, target[k].weight.t())
-                if k < last:
-                    h_t.relu_()
+        # the first hidden layer through its nonzero entries only (_sparse_relu),
+        # and so does its weight gradient (_sparse_weight_grad).
+        sparse = _sparse_kernel is not None and last > 0 and 4 * np.count_nonzero(both) <= both.size
+        # The plan's weights are detached views of the parameters: the products
+        # below record no graph (no torch.no_grad() needed).
+        # Each layer's input, obs rows first: the backward pass reads rows [:b].
+        inputs = [torch.from_numpy(both)]
+        h_t = torch.from_numpy(nxt)
+        if sparse:
+            w0 = self._transposed(layers[0], fresh=True)
+            inputs.append(_sparse_relu(both, w0, plan.biases_np[0]))
+            h_t = _sparse_relu(nxt, self._transposed(plan.target[0]), plan.target_biases_np[0])
+        for k in range(len(inputs) - 1, len(layers)):
+            h = torch.addmm(plan.biases[k], inputs[-1], plan.weights_t[k])
+            if k < last:
+                inputs.append(h.relu_())
+        for k in range(1 if sparse else 0, len(layers)):
+            h_t = torch.addmm(plan.target_biases[k], h_t, plan.target_weights_t[k])
+            if k < last:
+                h_t.relu_()
         q, loss, grad = _td_loss_grad(
-            h.numpy(), h_t.numpy(), self.heads, offsets, batch, cfg.gamma, cfg.loss == "huber"
+            h.numpy(), h_t.numpy(), self.heads, plan.offsets, batch, cfg.gamma, cfg.loss == "huber"
         )
         threads = torch.get_num_threads()
-        with torch.no_grad():
-            g = torch.from_numpy(grad)
-            for k in range(last, -1, -1):
-                layer, x = layers[k], inputs[k][:b]
-                w_grad, b_grad = grads[2 * k], grads[2 * k + 1]
-                if k == last and threads > 1:
-                    # MKL splits this small product's sum over the batch when it
-                    # has a second thread: one thread keeps the weights the same
-                    # at any thread count (tests/test_superagent_fast_step.py).
-                    torch.set_num_threads(1)
-                    torch.mm(g.t(), x, out=w_grad)
-                    torch.set_num_threads(threads)
-                else:
-                    torch.mm(g.t(), x, out=w_grad)
-                torch.sum(g, 0, out=b_grad)
-                if k:
-                    g = torch.ops.aten.threshold_backward(torch.mm(g, layer.weight), x, 0)
-            if cfg.max_grad_norm is not None:
-                total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
-                # clip_grad_norm_'s coefficient in float32: max * (1 / (norm + 1e-6)).
-                coef = np.float32(cfg.max_grad_norm) * (
-                    np.float32(1.0) / (total.numpy() + np.float32(1e-6))
-                )
-                if coef < 1.0:  # clamp(max=1): a factor of 1 leaves the gradients as they are
-                    torch._foreach_mul_(grads, float(coef))
+        g = torch.from_numpy(grad)
+        for k in range(last, -1, -1):
+            x = inputs[k][:b]
+            w_grad, b_grad = grads[2 * k], grads[2 * k + 1]
+            if k == 0 and sparse:
+                _sparse_weight_grad(g.numpy(), obs, plan.scratch, w_grad.numpy())
+            elif k == last and threads > 1:
+                # MKL splits this small product's sum over the batch when it
+                # has a second thread: one thread keeps the weights the same
+                # at any thread count (tests/test_superagent_fast_step.py).
+                torch.set_num_threads(1)
+                torch.mm(g.t(), x, out=w_grad)
+                torch.set_num_threads(threads)
+            else:
+                torch.mm(g.t(), x, out=w_grad)
+            torch.sum(g, 0, out=b_grad)
+            if k:
+                g = torch.ops.aten.threshold_backward(torch.mm(g, plan.weights[k]), x, 0)
+        if cfg.max_grad_norm is not None:
+            _clip_grad_norm(grads, plan.grads_np, float(cfg.max_grad_norm))
         _fused_adam_step(self.optimizer)
         self.num_updates += 1
         # The mean as torch reduces it (the logged figures match autograd's).
@@ -750,17 +865,19 @@ class SuperAgent:
             entry = cache[id(layer)] = (key, out)
         return entry[1]
 
-    def _mlp_plan(self) -> tuple[list[nn.Linear], list[nn.Linear], np.ndarray, list[torch.Tensor]]:
-        """The online and target linear layers, each head's first column and the gradients.
+    def _mlp_plan(self) -> _MLPPlan:
+        """What :meth:`_train_step_mlp` reads besides the batch (an :class:`_MLPPlan`).
 
-        Kept between steps (taken again when a network object changes): the
-        gradients are the parameters' ``.grad`` tensors, which each step
-        overwrites in place.
+        Kept between steps (taken again when a network object changes, or
+        autograd or ``zero_grad`` replaced a gradient): the gradients are the
+        parameters' ``.grad`` tensors, which each step overwrites in place,
+        and the weights are detached views that follow the optimizer's and
+        ``load_state_dict``'s in-place writes.
         """
         key = (id(self.online), id(self.target))
         plan = getattr(self, "_plan", None)
         if plan is not None and plan[0] == key:
-            params, grads = plan[2], plan[1][3]
+            params, grads = plan[2], plan[1].grads
             # Still the parameters' own gradients (autograd or zero_grad may replace them).
             if all(p.grad is g for p, g in zip(params, grads, strict=True)):
                 return plan[1]
@@ -770,7 +887,27 @@ class SuperAgent:
         for p in params:
             p.grad = torch.zeros_like(p)
         grads = [p.grad for p in params]
-        self._plan = (key, (layers, target, self._head_offsets().numpy(), grads), params)
+        w = [m.weight.detach() for m in layers]
+        tw = [m.weight.detach() for m in target]
+        self._plan = (
+            key,
+            _MLPPlan(
+                layers=layers,
+                target=target,
+                weights=w,
+                weights_t=[v.t() for v in w],
+                biases=[m.bias.detach() for m in layers],
+                biases_np=[m.bias.detach().numpy() for m in layers],
+                target_weights_t=[v.t() for v in tw],
+                target_biases=[m.bias.detach() for m in target],
+                target_biases_np=[m.bias.detach().numpy() for m in target],
+                offsets=self._head_offsets().numpy(),
+                grads=grads,
+                grads_np=tuple(g.numpy().reshape(-1) for g in grads),
+                scratch=np.empty(w[0].shape[::-1], dtype=np.float32),
+            ),
+            params,
+        )
         return self._plan[1]
 
     def _head_offsets(self) -> torch.Tensor:
@@ -996,8 +1133,8 @@ def _greedy_mlp_kernel(
         start += heads[a]
 
 
-def _sparse_relu(x: np.ndarray, layer: nn.Linear, weight_t: np.ndarray) -> torch.Tensor:
-    """``relu(layer(x))`` for a mostly-zero ``x``, from ``weight_t = layer.weight.T``.
+def _sparse_relu(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray) -> torch.Tensor:
+    """``relu(x @ weight_t + bias)`` for a mostly-zero ``x`` (``weight_t``: a layer's ``weight.T``).
 
     Each output is the bias plus the weights of the row's nonzero inputs,
     summed in input order (fused multiply-adds), which is how MKL's kernel
@@ -1005,7 +1142,7 @@ def _sparse_relu(x: np.ndarray, layer: nn.Linear, weight_t: np.ndarray) -> torch
     machine (the gradient-step tests compare with autograd bit for bit).
     """
     out = np.empty((x.shape[0], weight_t.shape[1]), dtype=np.float32)
-    _sparse_kernel(x, weight_t, layer.bias.detach().numpy(), out)
+    _sparse_kernel(x, weight_t, bias, out)
     return torch.from_numpy(out)
 
 
@@ -1049,15 +1186,52 @@ def _sparse_relu_kernel(x: np.ndarray, weight_t: np.ndarray, bias: np.ndarray, o
             out[r, j] = z if z > 0.0 else np.float32(0.0)
 
 
+def _sparse_weight_grad(g: np.ndarray, x: np.ndarray, scratch: np.ndarray, out: np.ndarray) -> None:
+    """``out = g.T @ x`` (a first layer's weight gradient) for a mostly-zero ``x``.
+
+    Each entry sums the batch rows in order (fused multiply-adds), which is
+    how MKL sums this product on this machine, so ``out`` equals
+    ``torch.mm(g.t(), x)`` (tested bit for bit, and by the gradient-step
+    tests). ``scratch`` (``out``'s transpose) takes the row updates, one
+    contiguous vector per nonzero input.
+    """
+    _wgrad_kernel(g, x, scratch, out)
+
+
+def _sparse_weight_grad_kernel(g: np.ndarray, x: np.ndarray, acc: np.ndarray, out: np.ndarray):
+    """:func:`_sparse_weight_grad`'s loop: accumulate ``out.T`` in ``acc``, then transpose."""
+    b, n_out = g.shape
+    n_in = x.shape[1]
+    for k in range(n_in):
+        for j in range(n_out):
+            acc[k, j] = 0.0
+    for r in range(b):
+        for k in range(n_in):
+            v = x[r, k]
+            if v != 0.0:
+                for j in range(n_out):
+                    acc[k, j] += g[r, j] * v
+    for j0 in range(0, n_out, 16):  # in 16x16 tiles: both sides stay in cache
+        for k0 in range(0, n_in, 16):
+            for j in range(j0, min(j0 + 16, n_out)):
+                for k in range(k0, min(k0 + 16, n_in)):
+                    out[j, k] = acc[k, j]
+
+
 _greedy_kernel: Any = None
 _td_kernel: Any = None
 _sparse_kernel: Any = None
+_sum_squares: Any = None
+_wgrad_kernel: Any = None
 try:  # compiled; the numpy paths (SuperAgent._greedy_mlp, _td_loss_grad) are the fallback
     from numba import njit
 
     _greedy_kernel = njit(cache=True, fastmath={"reassoc", "contract"})(_greedy_mlp_kernel)
     _td_kernel = njit(cache=True)(_td_kernel_py)
     _sparse_kernel = njit(cache=True, fastmath={"contract"})(_sparse_relu_kernel)
+    _wgrad_kernel = njit(cache=True, fastmath={"contract"})(_sparse_weight_grad_kernel)
+    # reassoc: the sum in vector lanes (any order is far inside _clip_grad_norm's margin).
+    _sum_squares = njit(cache=True, fastmath={"reassoc"})(_sum_squares_kernel)
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
 
