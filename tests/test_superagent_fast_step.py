@@ -289,3 +289,21 @@ def test_sparse_weight_gradient_equals_the_product(density: float, values: str) 
         branching._sparse_weight_grad(g, x, np.empty((23, 40), np.float32), out)
         want = torch.mm(torch.from_numpy(g).t(), torch.from_numpy(x)).numpy()
         np.testing.assert_array_equal(out, want)
+
+
+def test_mlp_step_follows_parameters_given_new_storage() -> None:
+    """Parameters whose data is replaced (``.data =``, as ``Module.to`` does) are read
+    anew: the kept weight views must not train the old storage."""
+    fast = _filled_agent([5, 5], (23,))
+    ref = copy.deepcopy(fast)
+    for step in range(6):
+        if step == 3:
+            for agent in (fast, ref):
+                for net in (agent.online, agent.target):
+                    for p in net.parameters():
+                        p.data = p.data.clone()
+        batch = fast.buffer.sample(fast.config.batch_size)
+        ref.buffer.sample(ref.config.batch_size)
+        assert fast.train_step(batch) == ref.train_step_autograd(batch), step
+    for a, b in zip(fast.online.parameters(), ref.online.parameters(), strict=True):
+        assert torch.equal(a, b)

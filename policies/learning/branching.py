@@ -868,13 +868,20 @@ class SuperAgent:
     def _mlp_plan(self) -> _MLPPlan:
         """What :meth:`_train_step_mlp` reads besides the batch (an :class:`_MLPPlan`).
 
-        Kept between steps (taken again when a network object changes, or
-        autograd or ``zero_grad`` replaced a gradient): the gradients are the
-        parameters' ``.grad`` tensors, which each step overwrites in place,
-        and the weights are detached views that follow the optimizer's and
-        ``load_state_dict``'s in-place writes.
+        Kept between steps (taken again when a network object or its output
+        weights' storage changes, or autograd or ``zero_grad`` replaced a
+        gradient): the gradients are the parameters' ``.grad`` tensors, which
+        each step overwrites in place, and the weights are detached views that
+        follow the optimizer's and ``load_state_dict``'s in-place writes.
         """
-        key = (id(self.online), id(self.target))
+        # The output weights' storage too: a replaced parameter (``.to()``,
+        # ``.data =``) leaves the views on the old one, as in _weight_views.
+        key = (
+            id(self.online),
+            id(self.target),
+            self.online.out.weight.data_ptr(),
+            self.target.out.weight.data_ptr(),
+        )
         plan = getattr(self, "_plan", None)
         if plan is not None and plan[0] == key:
             params, grads = plan[2], plan[1].grads
