@@ -18,7 +18,11 @@ Nothing changes in such ticks (robots idle, no policy draws randomness), so
 the tables are identical to ticking every step (tested), and a seed-replica
 day costs a fraction of its 64,800 ticks. Likewise, a tick that no other event
 precedes (no arrival, human move or end of ``run_until`` due by then) runs
-straight after the previous one, without a trip through the event queue.
+straight after the previous one, without a trip through the event queue;
+with ASNAS (with or without swap) and the shortest-path navigator, such a
+chain of ticks is one compiled call (:mod:`policies.fleet_loop`), the same
+kernels in the same order, so the tables are again those of ticking every
+step (tested).
 
 Randomness: ``SeedSequence(scenario.seed, spawn_key=(k,))`` is day k's seed
 (k = 1..N), i.e. the k-th child of the scenario seed; its children are the
@@ -44,6 +48,7 @@ import numpy as np
 import pandas as pd
 import simpy
 
+from policies import fleet_loop
 from policies.base import (
     DEFAULT_NAVIGATOR,
     Dispatcher,
@@ -204,6 +209,7 @@ class DayEngine:
         navigator.reset(self.world.view, streams.navigator, context)
 
         self.ticks = 0
+        self.ticks_compiled = 0  # of them, those computed by the compiled fleet loop
         self.decision_seconds = 0.0
         self._next_tick = 0  # the next fleet tick to compute
         self._wake: simpy.Event | None = None
@@ -247,6 +253,11 @@ class DayEngine:
         steady = getattr(self.navigator, "steady_ticks", None)
         if not (chain and getattr(self.dispatcher, "pure", False)) or self.operations is not None:
             steady = None
+        # ASNAS with shortest-path: chained ticks in one compiled call (see
+        # policies.fleet_loop); it needs the chain, as the observer does not.
+        fleet = fleet_loop.build(world, self.dispatcher, self.navigator, self.idle_return)
+        if not chain:
+            fleet = None
         while self._next_tick < horizon:
             t = self._next_tick
             if self.skip_idle and not world.has_work(self.idle_return) and not self._nav_busy():
@@ -261,7 +272,10 @@ class DayEngine:
                     return
                 yield env.timeout(resume - env.now)
                 continue
-            outcome = self._tick(t)
+            if fleet is not None:
+                t, outcome = self._compiled_ticks(fleet, t)
+            else:
+                outcome = self._tick(t)
             self._next_tick = t + 1
             if steady is not None:
                 self._next_tick += self._repeat_frozen(t + 1, outcome, steady)
@@ -274,6 +288,27 @@ class DayEngine:
                 continue
             # t + 1 - now is exact (Sterbenz), so ticks stay on integer times.
             yield env.timeout(t + 1 - env.now)
+
+    def _compiled_ticks(self, fleet, t: int) -> tuple[int, StepOutcome]:
+        """Tick ``t`` and the ticks chained after it in one compiled call.
+
+        The chain is what :meth:`_fleet` would compute without a trip
+        through the event queue: the ticks before the next event. Where the
+        loop leaves a tick to Python (see :mod:`policies.fleet_loop`), it is
+        computed here by :meth:`_tick`. Returns the last tick computed and its
+        outcome. The loop's whole time counts as decision time: its dispatch,
+        navigation and moves cannot be timed apart.
+        """
+        due = self.env.peek()  # inf when nothing is scheduled
+        end = min(math.ceil(due), self.horizon) if due < self.horizon else self.horizon
+        start = _time.perf_counter()
+        run = fleet.run(t, max(end, t + 1), self.skip_idle)
+        self.decision_seconds += _time.perf_counter() - start
+        self.ticks += run.ticks
+        self.ticks_compiled += run.ticks
+        if run.before:
+            return run.next_tick, self._tick(run.next_tick)
+        return run.next_tick - 1, run.outcome
 
     def _repeat_frozen(self, t: int, outcome, steady) -> int:
         """Skip the ticks from ``t`` on that repeat the last one; how many.
@@ -378,7 +413,7 @@ class DayEngine:
         if self.scenario.demand.source is not None:
             # An order file's orders past the horizon never arrive: say how many.
             extra["orders_dropped_past_horizon"] = int(self.arrivals.dropped)
-        timing_extra: dict = {}
+        timing_extra: dict = {"ticks_compiled": self.ticks_compiled}
         traces: dict = {}
         counters = {}
         if self.operations is not None:

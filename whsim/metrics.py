@@ -105,7 +105,11 @@ class DayResult:
         arrivals_by_cell: Orders that arrived at each cell (lost ones included).
         visits: ``(robots, cells)`` count of moves of each robot into each cell.
         ticks: Fleet ticks actually computed (the rest were skipped as idle).
-        decision_seconds: Wall time spent in the dispatcher and navigator.
+        decision_seconds: Wall time spent in the dispatcher and navigator;
+            for the ticks the compiled fleet loop computes
+            (``timing_extra["ticks_compiled"]``, :mod:`policies.fleet_loop`),
+            the loop's whole time, its moves included (they cannot be
+            timed apart there).
         wall_seconds: Wall time of the whole day.
         extra: Policy- or feature-specific figures that replay exactly (added
             to the summary row, e.g. the day's order bound).

@@ -481,6 +481,38 @@ class World:
                 return StepOutcome(out[0], out[1], out[2], out[3], out[4])
         return self._step_arrays(moves, time, waiting)
 
+    def compiled_arrays(self) -> tuple[tuple, tuple] | None:
+        """The compiled tick's state, for a loop that runs many ticks in one call.
+
+        Returns:
+            ``(step, goals)``: the arguments of
+            :func:`~whsim.world_kernel.step_kernel` after its first four and
+            of :func:`~whsim.world_kernel.goals_kernel` after its first two,
+            the world's own arrays (valid until the next :meth:`add_order`,
+            which may grow the order arrays); None when the world runs the
+            numpy tick. The caller reports what its ticks did through
+            :meth:`note_compiled_ticks`.
+        """
+        if not self.compiled:
+            return None
+        if self._step_args is None:
+            self._step_args = self._kernel_args()
+        if self._goals_args is None:
+            self.goals()  # takes them
+        return self._step_args, self._goals_args
+
+    def note_compiled_ticks(self, now: float, picked: int, frozen: bool) -> None:
+        """Account ticks computed by the compiled kernels outside :meth:`step`.
+
+        Args:
+            now: The time of the last of them.
+            picked: Pickups made in them (each takes an order off the waiting).
+            frozen: The last one moved, picked up and dropped off nothing.
+        """
+        self.now = float(now)
+        self._n_waiting -= int(picked)
+        self.frozen = bool(frozen)
+
     def _kernel_args(self) -> tuple:
         """The arguments of :func:`~whsim.world_kernel.step_kernel` after the tick's own.
 

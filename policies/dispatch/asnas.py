@@ -1095,6 +1095,27 @@ class Asnas(MatrixDispatcher):
                 return out
         return super().assign(view)
 
+    def compiled_exact(self, view: WorldView) -> tuple | None:
+        """What a compiled fleet loop needs to call this dispatcher's exact path itself.
+
+        Returns:
+            ``(all_pairs, nearest_entrance, entrance_distance, chaining, swap,
+            max_pairs)``: :meth:`assign` on ``view`` is then
+            :func:`~policies.dispatch.asnas_kernels.asnas_exact` over the
+            view's arrays with these, wherever that call answers (it
+            declines past ``max_pairs``), while no robot is unavailable. None
+            when :meth:`assign` or :meth:`columns` is a subclass's own, or
+            there is no compiled exact path on this floor.
+        """
+        if type(self).assign is not Asnas.assign:
+            return None
+        args = self._kernel_args(view)
+        if args is None:
+            return None
+        all_pairs, _, _, _, nearest_entrance, entrance_distance = args
+        return (all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
+                bool(self.swap), float(self.exact_max_pairs))  # fmt: skip
+
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled exact path for ``view``, or None without one."""
         if type(self).columns is not Asnas.columns:

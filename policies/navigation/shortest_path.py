@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from policies.base import PolicyContext
+from whsim.compiled_rng import below, stream
 from whsim.layout import UNREACHABLE, Action
 from whsim.world import NO_ORDER, WorldView
 
@@ -57,20 +58,40 @@ class ShortestPath:
 
     def moves(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """One action per robot toward ``goals``."""
+        compiled = self.compiled_plan(view)
+        if compiled is None:
+            return self._moves_arrays(view, goals)
+        # The deterministic rules (first choices, equally short free moves,
+        # head-on conflicts) in one compiled call (:func:`_plan`), then, where
+        # it says so, the rules that draw from the policy stream
+        # (:func:`_patience_moves`, the same draws in the same order).
+        plan, patience = compiled
+        acts = np.empty(view.n_robots, dtype=np.int64)
+        self._last_plan = status = _plan(goals, acts, *plan)
+        if status == _PLAN_PATIENCE:
+            _patience_moves(goals, acts, *patience)
+        return acts
+
+    def compiled_plan(self, view: WorldView) -> tuple[tuple, tuple] | None:
+        """The arguments of the compiled tick's two calls, after ``goals, acts``.
+
+        ``(plan, patience)``: :func:`_plan`'s and, where it answers
+        ``_PLAN_PATIENCE``, :func:`_patience_moves`'s (the policy stream
+        among them, as :func:`whsim.compiled_rng.stream`). None on a floor
+        without an all-pairs table (or without numba), where :meth:`moves`
+        runs the array path. A compiled fleet loop (:mod:`policies.fleet_loop`)
+        plans with these inside its own loop; it reports each plan's status
+        back through :meth:`planned`.
+        """
         fast = self._fast
         if fast is None or fast[0] is not view:
             fast = self._fast = (view, self._fast_args(view))
-        if fast[1] is None:
-            return self._moves_arrays(view, goals)
-        # The deterministic rules (first choices, equally short free moves,
-        # head-on conflicts) in one compiled call (:func:`_plan`); the rules
-        # that draw from the policy stream stay in Python, in the same order.
-        acts = np.empty(view.n_robots, dtype=np.int64)
-        self._last_plan = status = _plan(goals, acts, *fast[1])
-        if status == _PLAN_PATIENCE:
-            active = goals != view.robot_cell
-            self._patience(view, view.robot_cell, acts, active, active.nonzero()[0])
-        return acts
+        return fast[1]
+
+    def planned(self, status: int) -> None:
+        """Take the status of the last plan made outside :meth:`moves` (a
+        compiled fleet loop's), which :meth:`steady_ticks` reads."""
+        self._last_plan = status
 
     def steady_ticks(self, view: WorldView) -> int:
         """Ticks for which :meth:`moves` would repeat its last answer, were the
@@ -99,8 +120,9 @@ class ShortestPath:
         return max(view.patience - streak, 0)
 
     def _fast_args(self, view: WorldView) -> tuple | None:
-        """The fixed arguments of :func:`_plan` for ``view``; None on a floor
-        without an all-pairs table (its first moves cost a search each)."""
+        """The fixed arguments of :func:`_plan` and :func:`_patience_moves` for
+        ``view``; None on a floor without an all-pairs table (its first moves
+        cost a search each)."""
         layout = view.layout
         if not _COMPILED or layout.all_pairs is None:
             return None
@@ -113,10 +135,16 @@ class ShortestPath:
             self._table = (layout, table)
         # Who backed up for whom last tick (the dict _backed of the array path).
         self._backed_to = np.full(view.n_robots, -1, dtype=np.int64)
-        return (view.robot_cell, self._table[1], layout.all_pairs, layout.neighbors,
+        give_way = self.give_way and view.n_robots > 1
+        plan = (view.robot_cell, self._table[1], layout.all_pairs, layout.neighbors,
                 layout.is_entrance, view.occupancy, view.cell_capacity, view.human_at,
-                view.blocked_streak, self._backed_to, view.patience,
-                self.give_way and view.n_robots > 1)  # fmt: skip
+                view.blocked_streak, self._backed_to, view.patience, give_way)  # fmt: skip
+        # The stream's addresses stay valid while self._rng lives (reset()
+        # replaces both together).
+        patience = (view.robot_cell, view.robot_load, view.robot_order, layout.neighbors,
+                    layout.is_entrance, view.occupancy, view.cell_capacity, view.human_at,
+                    view.blocked_streak, view.patience, give_way, stream(self._rng))  # fmt: skip
+        return plan, patience
 
     def _moves_arrays(self, view: WorldView, goals: np.ndarray) -> np.ndarray:
         """:meth:`moves` in numpy: the reference the compiled path is tested against."""
@@ -393,6 +421,128 @@ def _plan(
     return _PLAN_PAIRED if paired else _PLAN_DONE
 
 
+def _patience_moves(
+    goals, acts, cells, load, order, neighbors, is_entrance, occupancy, capacity, human_at,
+    streak, patience, give_way, rng_stream,
+):  # fmt: skip
+    """:meth:`ShortestPath._patience` as loops, drawing from the policy stream.
+
+    After :func:`_plan` answered ``_PLAN_PATIENCE``: robots away from their
+    goal that have waited ``patience`` steps side-step to a random free
+    neighbour (in id order), then (``give_way``) idle robots standing where
+    blocked robots want to go step to a random refuge, as the array path
+    does, draw for draw (``rng_stream``: :func:`whsim.compiled_rng.stream`
+    of the navigator's generator).
+    """
+    r = cells.shape[0]
+    top = 0
+    for i in range(r):
+        top = max(top, streak[i])
+    if top >= patience:
+        for i in range(r):
+            if goals[i] != cells[i] and streak[i] >= patience:
+                n_opt = 0
+                opts = np.empty(4, dtype=np.int64)
+                for a in range(1, 5):
+                    c = neighbors[cells[i], a]
+                    if c >= 0 and not (occupancy[c] >= capacity[c] or human_at[c]):
+                        opts[n_opt] = a
+                        n_opt += 1
+                acts[i] = opts[below(rng_stream, n_opt)] if n_opt else _STAY
+    if give_way:
+        _give_way_moves(goals, acts, cells, load, order, neighbors, is_entrance, occupancy,
+                        capacity, human_at, streak, top, rng_stream)  # fmt: skip
+
+
+def _give_way_moves(
+    goals, acts, cells, load, order, neighbors, is_entrance, occupancy, capacity, human_at,
+    streak, top, rng_stream,
+):  # fmt: skip
+    """:meth:`ShortestPath._give_way` as loops (see :func:`_patience_moves`)."""
+    if top == 0:
+        return
+    r = cells.shape[0]
+    # The blocked robots that want to move, ascending, and the cell each wants.
+    waiting = np.empty(r, dtype=np.int64)
+    wanted = np.empty(r, dtype=np.int64)
+    n_wait = 0
+    for i in range(r):
+        if goals[i] != cells[i] and streak[i] > 0 and acts[i] != _STAY:
+            waiting[n_wait] = i
+            wanted[n_wait] = neighbors[cells[i], acts[i]]
+            n_wait += 1
+    if n_wait == 0:
+        return
+    for robot in range(r):
+        # Movers: idle robots standing on a wanted cell, in id order.
+        if goals[robot] != cells[robot] or load[robot] != NO_ORDER or order[robot] != NO_ORDER:
+            continue
+        here = cells[robot]
+        if not _among(here, wanted, n_wait):
+            continue
+        step = _refuge(here, -1, goals, cells, wanted, n_wait, neighbors, is_entrance,
+                       occupancy, capacity, human_at, rng_stream)  # fmt: skip
+        if step != _STAY or not is_entrance[here]:
+            acts[robot] = step
+            continue
+        # Boxed in at a dead-end entrance: the robot that wants in backs off
+        # and the parked one moves out into its cell.
+        for w in range(n_wait):
+            if wanted[w] != here:
+                continue
+            other = waiting[w]
+            there = cells[other]
+            full = occupancy[there] >= capacity[there] or human_at[there]
+            if not full and neighbors[there, acts[other]] != here:
+                continue
+            back = _refuge(there, here, goals, cells, wanted, n_wait, neighbors, is_entrance,
+                           occupancy, capacity, human_at, rng_stream)  # fmt: skip
+            if back != _STAY:
+                acts[other] = back
+                for a in range(1, 5):
+                    if neighbors[here, a] == there:
+                        acts[robot] = a
+                        break
+                break
+
+
+def _among(cell, cells, n):
+    """``cell`` is one of ``cells[:n]``."""
+    for k in range(n):  # noqa: SIM110 - compiled: numba takes no generator here
+        if cells[k] == cell:
+            return True
+    return False
+
+
+def _refuge(
+    cell, also_avoid, goals, cells, wanted, n_wait, neighbors, is_entrance, occupancy, capacity,
+    human_at, rng_stream,
+):  # fmt: skip
+    """A random free neighbour of ``cell`` off the blocked robots' way (as the
+    array path's ``refuge``): not full, an entrance only while it has room for
+    two, not a wanted cell, not a working robot's cell, not ``also_avoid``."""
+    opts = np.empty(4, dtype=np.int64)
+    n_opt = 0
+    for a in range(1, 5):
+        c = neighbors[cell, a]
+        if c < 0 or c == also_avoid or occupancy[c] >= capacity[c] or human_at[c]:
+            continue
+        if is_entrance[c] and capacity[c] - occupancy[c] < 2:
+            continue
+        if _among(c, wanted, n_wait):
+            continue
+        taken = False
+        for j in range(cells.shape[0]):
+            if goals[j] != cells[j] and cells[j] == c:
+                taken = True
+                break
+        if taken:
+            continue
+        opts[n_opt] = a
+        n_opt += 1
+    return opts[below(rng_stream, n_opt)] if n_opt else _STAY
+
+
 def _settle_head_on(
     goals, cells, dist, neighbors, is_entrance, occupancy, capacity, human_at, backed, acts
 ):
@@ -486,6 +636,10 @@ try:  # compiled: this check runs every tick
 
     _aside = njit(cache=True)(_aside)
     _settle_head_on = njit(cache=True)(_settle_head_on)
+    _among = njit(cache=True, inline="always")(_among)
+    _refuge = njit(cache=True)(_refuge)
+    _give_way_moves = njit(cache=True)(_give_way_moves)
+    _patience_moves = njit(cache=True)(_patience_moves)
     _plan = njit(cache=True)(_plan)
     _COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
