@@ -7,8 +7,9 @@ Prints (does not assert), all measured in this one run:
 * per scenario (``seed-replica``, asnas-swap; ``seed-replica-congested``),
   per 18-hour day of days 2..N (the days the CLI figure covers too): the
   seconds spent simulating (``simulate``), the seconds spent writing the
-  report (``write_run`` after each day, as the CLI does, and once more with
-  plots at the end; read as ``(report time of N days - of 1 day) / (N - 1)``),
+  report (``write_run`` without plots after the days the CLI writes after,
+  :class:`whsim.cli.run.PartialWrites`, and once more with plots at the end;
+  read as ``(report time of N days - of 1 day) / (N - 1)``),
   and the CLI total ``whsim run SCENARIO --days N --out DIR`` read the same
   way, so the start-up (imports, numba cache loads) cancels out; each figure
   also as a multiple of the floor (targets: 3x for seed-replica, 5x for the
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import simpy
 
+from whsim.cli.run import PartialWrites
 from whsim.engine import simulate, simulate_day
 from whsim.report.render import write_run
 from whsim.scenario import load_scenario
@@ -59,28 +61,26 @@ def floor(horizon: int = HORIZON) -> float:
 
 
 def simulate_and_report(name: str, days: int, out: Path) -> tuple[list[float], float, int]:
-    """Simulate ``days`` days, writing the report after each one as the CLI does.
+    """Simulate ``days`` days, writing the report as the CLI does (``PartialWrites``).
 
     Returns:
         ``(simulate seconds of each day, report seconds in all, ticks of day 1)``.
     """
     scenario = load_scenario(name, days=days)
-    report = [0.0]
+    writes = PartialWrites(days)
     marks = [time.perf_counter()]
     sim: list[float] = []
 
     def after_day(partial) -> None:
         sim.append(time.perf_counter() - marks[0])
-        start = time.perf_counter()
-        write_run(partial, out, force=True, plots=False)
-        report[0] += time.perf_counter() - start
+        if writes.due(len(partial.days)):
+            writes.write(lambda: write_run(partial, out, force=True, plots=False))
         marks[0] = time.perf_counter()
 
     run = simulate(scenario, on_day=after_day)
     start = time.perf_counter()
     write_run(run, out, force=True)
-    report[0] += time.perf_counter() - start
-    return sim, report[0], run.days[0].ticks
+    return sim, writes.writing + time.perf_counter() - start, run.days[0].ticks
 
 
 def cli_seconds(name: str, days: int, out: Path) -> float:

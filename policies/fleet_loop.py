@@ -1,27 +1,29 @@
-"""Many fleet ticks in one compiled call: ASNAS, shortest-path and the world's tick.
+"""Many fleet ticks in one compiled call: the dispatcher, shortest-path and the world's tick.
 
 Between two events of a seed-scale day (an order's arrival, the end of a
 stretch) the engine computes tick after tick without the event queue, each
 one five Python calls around five compiled kernels: the dispatcher's
-:func:`~policies.dispatch.asnas_kernels.asnas_exact`, the world's
-:func:`~whsim.world_kernel.assign_kernel` and
+(:func:`~policies.dispatch.asnas_kernels.asnas_exact` for ASNAS with or
+without swap, :func:`~policies.dispatch.hungarian_kernels.hungarian_small`
+for Hungarian), the world's :func:`~whsim.world_kernel.assign_kernel` and
 :func:`~whsim.world_kernel.goals_kernel`, the navigator's
 :func:`~policies.navigation.shortest_path._plan` and the world's
-:func:`~whsim.world_kernel.step_kernel`. Their Python around them (argument
+:func:`~whsim.world_kernel.step_kernel`. The Python around them (argument
 unpacking, result objects, the engine's loop) cost about four times the
-kernels (issue 14). :func:`run_ticks` calls the same five kernels, in the
-same order on the same arrays, for as many ticks as the engine allows, so
-the day is the one the Python loop computes, byte for byte (tested, and the
+kernels (issue 14). :func:`run_ticks` calls the same kernels, in the same
+order on the same arrays, for as many ticks as the engine allows, so the
+day is the one the Python loop computes, byte for byte (tested, and the
 engine's whole-day tests run it).
 
 The loop leaves a tick to the engine, before touching anything but the
 assignment (which the engine's tick then gives again, unchanged), where that
 tick's Python would do more than the kernels: ASNAS past its exact path's
-size, or an assignment the world must check in numpy (and explain). The
-navigator's patience rules draw from its policy stream inside the loop,
-through :mod:`whsim.compiled_rng`, the draws numpy's. The loop stops after a
-tick in which nothing moved (the engine repeats such ticks at once) and,
-when the engine skips idle stretches, before a tick with no work.
+size, Hungarian on a tie or a large instance (scipy decides those), or an
+assignment the world must check in numpy (and explain). The navigator's
+patience rules draw from its policy stream inside the loop, through
+:mod:`whsim.compiled_rng`, the draws numpy's. The loop stops after a tick in
+which nothing moved (the engine repeats such ticks at once) and, when the
+engine skips idle stretches, before a tick with no work.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.dispatch.asnas import Asnas
 from policies.dispatch.asnas_kernels import asnas_exact
+from policies.dispatch.hungarian_kernels import hungarian_small
 from policies.navigation.shortest_path import _PLAN_PATIENCE, ShortestPath, _patience_moves, _plan
 from whsim.world import StepOutcome, World
 from whsim.world_kernel import (
@@ -45,6 +47,10 @@ from whsim.world_kernel import (
 )
 
 __all__ = ["COMPILED", "CompiledFleet", "FleetRun", "build", "run_ticks"]
+
+# The dispatcher's compiled path (the first entry of its compiled_exact()).
+ASNAS = 0  # asnas_kernels.asnas_exact
+HUNGARIAN = 1  # hungarian_kernels.hungarian_small
 
 # Why run_ticks stopped.
 END = 0  # it reached ``end``
@@ -81,7 +87,7 @@ def run_ticks(
         idle_return: Idle robots park at entrances (the goals' rule).
         n_waiting: Orders waiting now.
         n_orders: Orders that have arrived.
-        dispatch: :meth:`Asnas.compiled_exact`'s tuple.
+        dispatch: The dispatcher's ``compiled_exact`` tuple (``Asnas`` or ``Hungarian``).
         plan, patience_args: :meth:`ShortestPath.compiled_plan`'s two tuples.
         step: The world's step-kernel arguments (:meth:`World.compiled_arrays`).
         goals_args: The world's goals-kernel arguments (the same).
@@ -92,7 +98,7 @@ def run_ticks(
         ``(next tick, why it stopped, the last plan's status, pickups made)``;
         the status is -1 when no tick was computed.
     """
-    all_pairs, nearest_entrance, entrance_distance, chaining, swap, max_pairs = dispatch
+    kind, all_pairs, nearest_entrance, entrance_distance, chaining, swap, max_pairs = dispatch
     robots = step[0]
     cell_order = step[10]
     order_cell, order_status = step[14], step[15]
@@ -112,9 +118,15 @@ def run_ticks(
                     break
             if parked:
                 return t, IDLE, status, picked_all
-        if not asnas_exact(all_pairs, cell_order, cells, load, nearest_entrance,
-                           entrance_distance, order_cell, chaining, swap, max_pairs,
-                           assignment):  # fmt: skip
+        if kind == ASNAS:
+            answered = asnas_exact(all_pairs, cell_order, cells, load, nearest_entrance,
+                                   entrance_distance, order_cell, chaining, swap, max_pairs,
+                                   assignment)  # fmt: skip
+        else:
+            answered = hungarian_small(all_pairs, cell_order, cells, load, nearest_entrance,
+                                       entrance_distance, order_cell, chaining,
+                                       assignment)  # fmt: skip
+        if not answered:
             return t, BEFORE, status, picked_all
         if assign_kernel(assignment, robots, n_orders, order_status) < 0:
             return t, BEFORE, status, picked_all
@@ -157,7 +169,7 @@ class CompiledFleet:
     """
 
     def __init__(
-        self, world: World, dispatcher: Asnas, navigator: ShortestPath, idle_return: bool
+        self, world: World, dispatcher: object, navigator: ShortestPath, idle_return: bool
     ) -> None:
         self.world = world
         self.dispatcher = dispatcher
@@ -199,20 +211,24 @@ def build(
     """The compiled fleet loop for these three, or None where it does not apply.
 
     It applies to a compiled world (no operations features: those run the
-    reference tick), an ASNAS dispatcher (with or without swap) whose
-    assignment is the compiled exact path on this floor, and the
-    shortest-path navigator on its compiled path, none of them a subclass
-    with its own ``assign`` or ``moves``. Pick stations and humans are
-    handled by the world's kernel as in any tick.
+    reference tick), a dispatcher whose assignment is one compiled call on
+    this floor (ASNAS with or without swap, Hungarian: their
+    ``compiled_exact``), and the shortest-path navigator on its compiled
+    path, none of them a subclass with its own ``assign`` or ``moves``. Pick
+    stations and humans are handled by the world's kernel as in any tick.
     """
     if not COMPILED or world.compiled_arrays() is None:
         return None
-    if not isinstance(dispatcher, Asnas) or not isinstance(navigator, ShortestPath):
+    compiled_exact = getattr(dispatcher, "compiled_exact", None)
+    if not callable(compiled_exact) or not isinstance(navigator, ShortestPath):
         return None
     if type(navigator).moves is not ShortestPath.moves or getattr(navigator, "waiting", None):
         return None
     view = world.view
-    if dispatcher.compiled_exact(view) is None or navigator.compiled_plan(view) is None:
+    dispatch = compiled_exact(view)
+    if dispatch is None or dispatch[0] not in (ASNAS, HUNGARIAN):
+        return None
+    if navigator.compiled_plan(view) is None:
         return None
     return CompiledFleet(world, dispatcher, navigator, idle_return)
 
@@ -221,11 +237,12 @@ COMPILED = False
 try:  # compiled: the loop runs every tick of a seed-scale day
     from numba import njit
 
-    from policies.dispatch import asnas_kernels
+    from policies.dispatch import asnas_kernels, hungarian_kernels
     from policies.navigation import shortest_path
     from whsim import world_kernel
 
-    if asnas_kernels.COMPILED and shortest_path._COMPILED and world_kernel.COMPILED:
+    kernels = (asnas_kernels, hungarian_kernels, world_kernel)
+    if all(k.COMPILED for k in kernels) and shortest_path._COMPILED:
         run_ticks = njit(cache=True)(run_ticks)
         COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency

@@ -164,6 +164,8 @@ def scenario_case(case: str):
 CASES = [
     ("seed-replica", None, 64_800),
     ("seed-replica", "asnas", 20_000),
+    ("seed-replica", "hungarian", 20_000),
+    ("seed-replica-congested", "hungarian:chaining=true", 20_000),
     ("seed-replica-congested", None, 64_800),
     ("seed-replica-humans", None, 6_000),
     ("seed-replica-fleet-6", None, 8_000),
@@ -196,7 +198,7 @@ def test_fleet_loop_day_equals_the_python_ticks(monkeypatch, case, policy, horiz
 @needs_numba
 def test_fleet_loop_stays_off_where_it_does_not_apply() -> None:
     sc = load_scenario("seed-replica", horizon=3_000)
-    for policy, navigator in (("hungarian", None), ("asnas-swap", "pibt"), ("random", None)):
+    for policy, navigator in (("milp", None), ("asnas-swap", "pibt"), ("random", None)):
         day = simulate_day(sc, 1, policy, navigator)
         assert day.timing_extra["ticks_compiled"] == 0, policy
     assert simulate_day(sc, 1).timing_extra["ticks_compiled"] > 0

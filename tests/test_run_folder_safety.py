@@ -7,6 +7,7 @@ SIGTERM, Ctrl-C before the first day and during a CP-SAT solve.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import random
@@ -296,6 +297,37 @@ def test_two_runs_on_one_folder(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
 
 
+# ----------------------------------------------------------- partial writes
+def test_partial_writes_cost_at_most_their_share_of_simulating(monkeypatch) -> None:
+    import whsim.cli.run as cli_run
+
+    clock = [100.0]
+    monkeypatch.setattr(cli_run.time, "perf_counter", lambda: clock[0])
+    writes = cli_run.PartialWrites(days=400, every=1.0, share=0.1)
+
+    def write(seconds: float):
+        return lambda: clock.__setitem__(0, clock[0] + seconds)
+
+    written = []
+    for day in range(1, 401):
+        clock[0] += 0.12  # the day's simulating
+        if writes.due(day):
+            writes.write(write(0.3 if day < 200 else 0.05))
+            written.append(day)
+    simulating = 400 * 0.12
+    assert written[0] == 9  # the first second of simulating
+    assert 400 not in written  # the final write covers the last day
+    assert writes.writing <= 0.1 * simulating + 0.3
+    # After a 0.3 s write, 3 s of simulating (25 days) before the next; after
+    # 0.05 s ones, the one-second floor (9 days).
+    gaps = {b - a for a, b in itertools.pairwise(written)}
+    assert gaps == {25, 9}, gaps
+    # A day longer than the floor is written as soon as it is done.
+    slow = cli_run.PartialWrites(days=3)
+    clock[0] += 5.0
+    assert slow.due(1) and not slow.due(3)
+
+
 # ------------------------------------------------------------------- kills
 @pytest.mark.slow
 @posix_only
@@ -327,7 +359,7 @@ def test_kill_9_at_random_moments_leaves_a_consistent_folder(tmp_path: Path) -> 
 @pytest.mark.slow
 @posix_only
 def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path) -> None:
-    proc = start("run", "seed-replica", "--horizon", "3000", "--days", "200", "--out", "r",
+    proc = start("run", "seed-replica", "--horizon", "3000", "--days", "1000", "--out", "r",
                  cwd=tmp_path)  # fmt: skip
     wait_for(tmp_path / "r" / "run.json", proc)
     proc.send_signal(signal.SIGTERM)
@@ -336,7 +368,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path: Path) -> None:
     assert err.strip().splitlines()[-1].startswith("terminated: ") and "marked incomplete" in err
     assert "Traceback" not in err
     meta = json.loads((tmp_path / "r" / "run.json").read_text())
-    assert meta["status"] == "incomplete" and 1 <= meta["days_finished"] < 200
+    assert meta["status"] == "incomplete" and 1 <= meta["days_finished"] < 1000
     assert check_run_folder(tmp_path / "r") == []
 
 

@@ -19,8 +19,8 @@ the tables are identical to ticking every step (tested), and a seed-replica
 day costs a fraction of its 64,800 ticks. Likewise, a tick that no other event
 precedes (no arrival, human move or end of ``run_until`` due by then) runs
 straight after the previous one, without a trip through the event queue;
-with ASNAS (with or without swap) and the shortest-path navigator, such a
-chain of ticks is one compiled call (:mod:`policies.fleet_loop`), the same
+with ASNAS (with or without swap) or Hungarian and the shortest-path
+navigator, such a chain of ticks is one compiled call (:mod:`policies.fleet_loop`), the same
 kernels in the same order, so the tables are again those of ticking every
 step (tested).
 
@@ -253,7 +253,7 @@ class DayEngine:
         steady = getattr(self.navigator, "steady_ticks", None)
         if not (chain and getattr(self.dispatcher, "pure", False)) or self.operations is not None:
             steady = None
-        # ASNAS with shortest-path: chained ticks in one compiled call (see
+        # ASNAS or Hungarian with shortest-path: chained ticks in one compiled call (see
         # policies.fleet_loop); it needs the chain, as the observer does not.
         fleet = fleet_loop.build(world, self.dispatcher, self.navigator, self.idle_return)
         if not chain:

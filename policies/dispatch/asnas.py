@@ -1099,8 +1099,9 @@ class Asnas(MatrixDispatcher):
         """What a compiled fleet loop needs to call this dispatcher's exact path itself.
 
         Returns:
-            ``(all_pairs, nearest_entrance, entrance_distance, chaining, swap,
-            max_pairs)``: :meth:`assign` on ``view`` is then
+            ``(kind, all_pairs, nearest_entrance, entrance_distance, chaining,
+            swap, max_pairs)``, ``kind`` 0 (``policies.fleet_loop.ASNAS``):
+            :meth:`assign` on ``view`` is then
             :func:`~policies.dispatch.asnas_kernels.asnas_exact` over the
             view's arrays with these, wherever that call answers (it
             declines past ``max_pairs``), while no robot is unavailable. None
@@ -1113,7 +1114,7 @@ class Asnas(MatrixDispatcher):
         if args is None:
             return None
         all_pairs, _, _, _, nearest_entrance, entrance_distance = args
-        return (all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
+        return (0, all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
                 bool(self.swap), float(self.exact_max_pairs))  # fmt: skip
 
     def _kernel_args(self, view: WorldView) -> tuple | None:

@@ -275,6 +275,28 @@ class Hungarian(MatrixDispatcher):
                 return out
         return super().assign(view)
 
+    def compiled_exact(self, view: WorldView) -> tuple | None:
+        """What a compiled fleet loop needs to call the small path itself.
+
+        Returns:
+            ``(kind, all_pairs, nearest_entrance, entrance_distance, chaining,
+            swap, max_pairs)``, ``kind`` 1 (``policies.fleet_loop.HUNGARIAN``;
+            ``swap`` and ``max_pairs`` unused): :meth:`assign` on ``view`` is
+            then :func:`~policies.dispatch.hungarian_kernels.hungarian_small`
+            over the view's arrays, wherever that call answers (it declines
+            ties and large instances), while no robot is unavailable. None
+            when :meth:`assign` or :meth:`columns` is a subclass's own, or
+            there is no compiled small path on this floor.
+        """
+        if type(self).assign is not Hungarian.assign:
+            return None
+        args = self._kernel_args(view)
+        if args is None:
+            return None
+        all_pairs, _, _, _, nearest_entrance, entrance_distance = args
+        return (1, all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
+                False, 0.0)  # fmt: skip
+
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled small path for ``view``, or None without one."""
         if not _kernels.COMPILED or type(self).columns is not Hungarian.columns:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -93,22 +95,73 @@ def run(
     warn_gridlock([result], labels=False)
 
 
+class PartialWrites:
+    """When ``whsim run`` rewrites its folder after a finished day.
+
+    Never after the last day (the final write, with the figures, follows);
+    otherwise once at least ``every`` seconds of simulating have passed since
+    the last write (or the start) and at least ``1 / share`` times the last
+    write's own time, so the partial writes cost at most ``share`` of the
+    simulating. At the seed's scale a day simulates in about 0.1 s and a
+    write of its tables costs nearly as much: writing after every day would
+    double a run. A day that takes longer than ``every`` (a large floor) is
+    written as soon as it is done. A Ctrl-C or SIGTERM writes every finished
+    day (the caller's except path); only a kill that skips that
+    (``kill -9``, power loss) loses the days since the last write, at most
+    ``every`` seconds of simulating or ``1 / share`` writes' worth.
+
+    Args:
+        days: Days the run was asked for.
+        every: The fewest seconds of simulating between two writes.
+        share: The most the partial writes may cost, as a share of simulating.
+    """
+
+    def __init__(self, days: int, every: float = 1.0, share: float = 0.1) -> None:
+        self.days = int(days)
+        self.every = float(every)
+        self.share = float(share)
+        self.writes = 0
+        self.writing = 0.0  # seconds spent in partial writes
+        self._last = 0.0  # the last write's seconds
+        self._since = time.perf_counter()  # the end of the last write, or the start
+
+    def due(self, finished: int) -> bool:
+        """Whether to write the folder now, ``finished`` days in."""
+        if finished >= self.days:
+            return False
+        simulating = time.perf_counter() - self._since
+        return simulating >= max(self.every, self._last / self.share)
+
+    def write(self, write: Callable[[], object]) -> None:
+        """Run ``write`` (one partial write) and account its time."""
+        start = time.perf_counter()
+        write()
+        self._since = time.perf_counter()
+        self._last = self._since - start
+        self.writing += self._last
+        self.writes += 1
+
+
 def _simulate_into(scenario, policy, navigator, out_dir: Path, progress, task, label: str):
-    """Simulate, writing the run folder after each day; returns the run."""
+    """Simulate, writing the run folder as :class:`PartialWrites` says; returns the run."""
     from whsim.engine import simulate
     from whsim.report.render import write_run
 
     lines = ProgressLines()
+    partial_writes = PartialWrites(scenario.days)
 
     def after_day(partial) -> None:
-        write_run(
-            partial,
-            out_dir,
-            command=command_line(),
-            seeds=seeds_json(scenario),
-            force=True,
-            plots=False,
-        )
+        if partial_writes.due(len(partial.days)):
+            partial_writes.write(
+                lambda: write_run(
+                    partial,
+                    out_dir,
+                    command=command_line(),
+                    seeds=seeds_json(scenario),
+                    force=True,
+                    plots=False,
+                )
+            )
         progress.advance(task)
         lines(day_line(scenario.name, label, partial.days[-1], scenario.days))
 
