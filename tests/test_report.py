@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -28,6 +29,7 @@ from whsim.report import (
     seed_table,
     seed_table_csv,
     summary_frame,
+    tables,
     write_compare,
     write_run,
 )
@@ -165,14 +167,20 @@ def test_summaries_once_computes_each_run_once_and_hands_out_copies(
 
     other = fake_run([fake_day(1, [5, 6], [1, 2])])
     plain = {id(r): summary_frame(r) for r in (two_days, other)}
+    for run in (two_days, other):  # the frame is the run's summary, columns in order
+        want = run.summary()
+        extra = [c for c in want.columns if c not in SUMMARY_COLUMNS]
+        pd.testing.assert_frame_equal(
+            plain[id(run)], want.reindex(columns=[*SUMMARY_COLUMNS, *extra])
+        )
     calls: list[str] = []
-    summary = RunResult.summary
+    frame = tables._summary_frame
 
     def counted(run: RunResult) -> pd.DataFrame:
         calls.append(run.label)
-        return summary(run)
+        return frame(run)
 
-    monkeypatch.setattr(RunResult, "summary", counted)
+    monkeypatch.setattr(tables, "_summary_frame", counted)
     with summaries_once():
         with summaries_once():  # nested: the same frames
             first = summary_frame(two_days)
@@ -182,6 +190,23 @@ def test_summaries_once_computes_each_run_once_and_hands_out_copies(
     assert len(calls) == 2
     summary_frame(two_days)  # outside: computed afresh, the runs may have changed
     assert len(calls) == 3
+
+
+def test_a_days_summary_row_is_computed_once_per_day(two_days: RunResult, monkeypatch) -> None:
+    calls: list[int] = []
+    summary = DayResult.summary
+
+    def counted(day: DayResult) -> dict:
+        calls.append(day.day)
+        return summary(day)
+
+    monkeypatch.setattr(DayResult, "summary", counted)
+    days = [dataclasses.replace(d) for d in two_days.days]  # days no report has seen
+    run = dataclasses.replace(two_days, days=days)
+    first = summary_frame(run)
+    longer = dataclasses.replace(run, days=[*days, dataclasses.replace(days[0], day=3)])
+    pd.testing.assert_frame_equal(summary_frame(longer).iloc[:2], first)
+    assert calls == [1, 2, 3]  # a finished day's row is kept; the new day's is made
 
 
 def test_paired_difference_matches_a_hand_computation() -> None:
@@ -548,3 +573,25 @@ def test_order_log_cache_lets_go_of_finished_runs(two_days: RunResult) -> None:
     del run
     gc.collect()
     assert key not in staging._DAY_CSV  # the cache holds days weakly
+
+
+def test_cells_once_formats_a_frames_cells_once_for_both_pages(monkeypatch) -> None:
+    from whsim.report import markup
+
+    df = pd.DataFrame({"a": [1.25, float("nan")], "b": ["x|y", "<z>"], "c": [True, False]})
+    want = (markup.markdown_table(df, formats={"a": "%.1f"}), markup.html_table(df))
+    calls: list[int] = []
+    fmt = markup._format_cells
+
+    def counted(frame, float_format, formats):
+        calls.append(id(frame))
+        return fmt(frame, float_format, formats)
+
+    monkeypatch.setattr(markup, "_format_cells", counted)
+    with markup.cells_once():
+        got = (markup.markdown_table(df, formats={"a": "%.1f"}), markup.html_table(df))
+        again = markup.markdown_table(df, formats={"a": "%.1f"})
+    assert got == want and again == want[0]
+    assert len(calls) == 2  # one per (frame, formats): the repeat was kept
+    markup.markdown_table(df)  # outside: formatted afresh (the frame may have changed)
+    assert len(calls) == 3

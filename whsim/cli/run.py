@@ -104,11 +104,13 @@ class PartialWrites:
     write's own time, so the partial writes cost at most ``share`` of the
     simulating. At the seed's scale a day simulates in about 0.1 s and a
     write of its tables costs nearly as much: writing after every day would
-    double a run. A day that takes longer than ``every`` (a large floor) is
-    written as soon as it is done. A Ctrl-C or SIGTERM writes every finished
-    day (the caller's except path); only a kill that skips that
-    (``kill -9``, power loss) loses the days since the last write, at most
-    ``every`` seconds of simulating or ``1 / share`` writes' worth.
+    double a run. The default share, a twentieth, leaves room for the final
+    write within a tenth of the simulating (issue 14's budget for reports).
+    A day that takes longer than ``every`` (a large floor) is written as soon
+    as it is done. A Ctrl-C or SIGTERM writes every finished day (the
+    caller's except path); only a kill that skips that (``kill -9``, power
+    loss) loses the days since the last write, at most ``every`` seconds of
+    simulating or ``1 / share`` writes' worth.
 
     Args:
         days: Days the run was asked for.
@@ -116,7 +118,7 @@ class PartialWrites:
         share: The most the partial writes may cost, as a share of simulating.
     """
 
-    def __init__(self, days: int, every: float = 1.0, share: float = 0.1) -> None:
+    def __init__(self, days: int, every: float = 1.0, share: float = 0.05) -> None:
         self.days = int(days)
         self.every = float(every)
         self.share = float(share)

@@ -9,10 +9,11 @@ wide one (the seed tables of a 50-robot fleet) never widens the page.
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import math
 import re
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -21,6 +22,7 @@ import pandas as pd
 __all__ = [
     "HTML_STYLE",
     "cell_text",
+    "cells_once",
     "html_figure",
     "html_page",
     "html_paragraphs",
@@ -47,7 +49,44 @@ _NUMBER_TEXT = re.compile(r"-?\d[\d,]*(\.\d+)?%?")
 """A preformatted number (``12``, ``-3.25``, ``0.4%``): right-aligned like numbers."""
 
 
+_CELLS: dict[tuple, tuple[pd.DataFrame, tuple]] | None = None
+"""``(id(df), formats) -> (df, its cells)`` while :func:`cells_once` is active
+(the frame is held, so its id is not reused meanwhile)."""
+
+
+@contextlib.contextmanager
+def cells_once() -> Iterator[None]:
+    """Within: each frame's cells are formatted once for every table made of it.
+
+    A report shows each table twice (``report.md`` and ``report.html``), and
+    turning the cells into text is most of a table's cost. The frames must
+    not change meanwhile, which holds while one report is written. Nested
+    uses share the outer one's cells.
+    """
+    global _CELLS
+    if _CELLS is not None:
+        yield
+        return
+    _CELLS = {}
+    try:
+        yield
+    finally:
+        _CELLS = None
+
+
 def _table_cells(
+    df: pd.DataFrame, float_format: str, formats: Mapping[str, str] | None
+) -> tuple[list[str], list[list[tuple[str, bool]]]]:
+    if _CELLS is None:
+        return _format_cells(df, float_format, formats)
+    key = (id(df), float_format, tuple(sorted((formats or {}).items())))
+    hit = _CELLS.get(key)
+    if hit is None:
+        hit = _CELLS[key] = (df, _format_cells(df, float_format, formats))
+    return hit[1]
+
+
+def _format_cells(
     df: pd.DataFrame, float_format: str, formats: Mapping[str, str] | None
 ) -> tuple[list[str], list[list[tuple[str, bool]]]]:
     formats = formats or {}

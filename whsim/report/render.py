@@ -79,6 +79,7 @@ from whsim.report.heatmaps import heatmaps_html
 from whsim.report.markup import (
     HTML_STYLE,
     cell_text,
+    cells_once,
     html_figure,
     html_page,
     html_paragraphs,
@@ -256,8 +257,9 @@ def _write_run_files(
     # Turned once for both reports (it is the costliest table to format).
     turned = summary_by_measure(summary)
     parts = (run, banner, warnings, facts, distance, fulfilled, turned, figures, command)
-    stage_write(out_dir / "report.md", _report_md(*parts))
-    stage_write(out_dir / "report.html", _report_html(*parts))
+    with cells_once():  # both pages show the same tables: format their cells once
+        stage_write(out_dir / "report.md", _report_md(*parts))
+        stage_write(out_dir / "report.html", _report_html(*parts))
     meta = run_metadata(
         run, command=command, seeds=seeds, previous=previous, days_planned=days_planned
     )

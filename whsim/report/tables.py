@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import math
+import weakref
+from collections import OrderedDict
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -138,9 +140,43 @@ def summary_frame(run: RunResult) -> pd.DataFrame:
 
 
 def _summary_frame(run: RunResult) -> pd.DataFrame:
-    df = run.summary()
+    # run.summary(), from each day's row kept between writes (see _day_row).
+    df = pd.DataFrame([dict(_day_row(d)) for d in run.days])
+    if df.empty:
+        df = pd.DataFrame(columns=SUMMARY_COLUMNS)
     extra = [c for c in df.columns if c not in SUMMARY_COLUMNS]
     return df.reindex(columns=[*SUMMARY_COLUMNS, *extra])
+
+
+_DAY_ROWS: OrderedDict[int, tuple[Any, dict[str, Any]]] = OrderedDict()
+"""``id(day) -> (weak reference to the day, its summary row)``, a bounded LRU."""
+_DAY_ROWS_MAX = 1024
+
+
+def _day_row(day: Any) -> dict[str, Any]:
+    """``day.summary()``, computed once per finished day.
+
+    ``whsim run`` rewrites its folder as the days finish, and each write
+    asks every day so far for its row; a finished day's row never changes.
+    The entry holds the day weakly and goes when the day does.
+    """
+    key = id(day)
+    hit = _DAY_ROWS.get(key)
+    if hit is None or hit[0]() is not day:
+        ref = weakref.ref(day)
+        hit = _DAY_ROWS[key] = (ref, day.summary())
+        weakref.finalize(day, _forget_row, key, ref)
+        while len(_DAY_ROWS) > _DAY_ROWS_MAX:
+            _DAY_ROWS.popitem(last=False)
+    _DAY_ROWS.move_to_end(key)
+    return hit[1]
+
+
+def _forget_row(key: int, ref: Any) -> None:
+    """Drop a collected day's row (unless its id was already reused by a newer day)."""
+    hit = _DAY_ROWS.get(key)
+    if hit is not None and hit[0] is ref:
+        del _DAY_ROWS[key]
 
 
 _SUMMARIES: dict[int, tuple[RunResult, pd.DataFrame]] | None = None
