@@ -79,5 +79,6 @@ def main() -> None:
             f"{tables / args.days:>13.3f} {final:>12.3f}  ({n_writes} partial writes)"
         )
 
+
 if __name__ == "__main__":
     main()
