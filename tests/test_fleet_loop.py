@@ -211,3 +211,25 @@ def test_a_short_day_through_the_loop_equals_the_python_ticks(monkeypatch) -> No
     fast = simulate_day(sc, 1)
     assert fast.timing_extra["ticks_compiled"] > 0
     assert_same_day(fast, dataclasses.replace(day_without_the_loop(monkeypatch, sc, 1, None)))
+
+
+@needs_numba
+def test_the_loop_stops_where_run_until_does() -> None:
+    # A day advanced in uneven slices (as the Gymnasium envs drive it) is the
+    # day run straight: the loop ends its chain before the slice's end.
+    from policies.base import make_dispatcher, make_navigator
+    from whsim.engine import DayEngine, resolve_policies
+
+    sc = load_scenario("seed-replica-congested", horizon=6_000)
+
+    def engine() -> DayEngine:
+        d, n = resolve_policies(sc, None, None)
+        return DayEngine(sc, 1, make_dispatcher(d), make_navigator(n))
+
+    straight = engine().run()
+    sliced = engine()
+    for t in range(137, sc.horizon + 137, 137):
+        sliced.run_until(t)
+        assert sliced.world.now < t
+    assert_same_day(straight, sliced.result())
+    assert sliced.ticks_compiled > 0
