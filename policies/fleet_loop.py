@@ -37,9 +37,7 @@ from policies.dispatch.hungarian_kernels import hungarian_small
 from policies.navigation.shortest_path import _PLAN_PATIENCE, ShortestPath, _patience_moves, _plan
 from whsim.world import StepOutcome, World
 from whsim.world_kernel import (
-    CELL,
     FROZEN,
-    LOAD,
     assign_kernel,
     busy,
     goals_kernel,
@@ -69,6 +67,7 @@ def run_ticks(
     n_waiting,
     n_orders,
     dispatch,
+    order_cell,
     plan,
     patience_args,
     step,
@@ -88,6 +87,7 @@ def run_ticks(
         n_waiting: Orders waiting now.
         n_orders: Orders that have arrived.
         dispatch: The dispatcher's ``compiled_exact`` tuple (``Asnas`` or ``Hungarian``).
+        order_cell: The view's ``order_cell`` (rebound as the orders grow).
         plan, patience_args: :meth:`ShortestPath.compiled_plan`'s two tuples.
         step: The world's step-kernel arguments (:meth:`World.compiled_arrays`).
         goals_args: The world's goals-kernel arguments (the same).
@@ -98,11 +98,12 @@ def run_ticks(
         ``(next tick, why it stopped, the last plan's status, pickups made)``;
         the status is -1 when no tick was computed.
     """
-    kind, all_pairs, nearest_entrance, entrance_distance, chaining, swap, max_pairs = dispatch
+    # The dispatcher reads the view's arrays, as its own assign does (so the
+    # compiled kernels are the ones its Python path uses); the world its own.
+    kind, all_pairs, cell_order, cells, load = dispatch[:5]
+    nearest_entrance, entrance_distance, chaining, swap, max_pairs = dispatch[5:]
     robots = step[0]
-    cell_order = step[10]
-    order_cell, order_status = step[14], step[15]
-    cells, load = robots[CELL], robots[LOAD]
+    order_status = step[15]
     status = -1
     picked_all = 0
     first = t
@@ -110,7 +111,7 @@ def run_ticks(
         if skip_idle and t > first and n_waiting == 0 and not busy(robots):
             if not idle_return:
                 return t, IDLE, status, picked_all
-            goals_kernel(True, goal, *goals_args)
+            goals_kernel(idle_return, goal, *goals_args)
             parked = True
             for i in range(cells.shape[0]):
                 if goal[i] != cells[i]:
@@ -192,7 +193,7 @@ class CompiledFleet:
         out = np.empty((5, world.n_robots), dtype=bool)
         nxt, why, status, picked = run_ticks(
             t, end, skip_idle, self.idle_return, world.n_waiting, world.n_orders,
-            dispatch, plan[0], plan[1], arrays[0], arrays[1],
+            dispatch, view.order_cell, plan[0], plan[1], arrays[0], arrays[1],
             self._assignment, self._goal, self._acts, out,
         )  # fmt: skip
         ticks = nxt - t

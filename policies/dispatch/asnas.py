@@ -1099,11 +1099,12 @@ class Asnas(MatrixDispatcher):
         """What a compiled fleet loop needs to call this dispatcher's exact path itself.
 
         Returns:
-            ``(kind, all_pairs, nearest_entrance, entrance_distance, chaining,
-            swap, max_pairs)``, ``kind`` 0 (``policies.fleet_loop.ASNAS``):
-            :meth:`assign` on ``view`` is then
-            :func:`~policies.dispatch.asnas_kernels.asnas_exact` over the
-            view's arrays with these, wherever that call answers (it
+            ``(kind, all_pairs, cell_order, robot_cell, robot_load,
+            nearest_entrance, entrance_distance, chaining, swap, max_pairs)``,
+            ``kind`` 0 (``policies.fleet_loop.ASNAS``): :meth:`assign` on
+            ``view`` is then
+            :func:`~policies.dispatch.asnas_kernels.asnas_exact` with these
+            and the view's ``order_cell``, wherever that call answers (it
             declines past ``max_pairs``), while no robot is unavailable. None
             when :meth:`assign` or :meth:`columns` is a subclass's own, or
             there is no compiled exact path on this floor.
@@ -1113,9 +1114,8 @@ class Asnas(MatrixDispatcher):
         args = self._kernel_args(view)
         if args is None:
             return None
-        all_pairs, _, _, _, nearest_entrance, entrance_distance = args
-        return (0, all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
-                bool(self.swap), float(self.exact_max_pairs))  # fmt: skip
+        return (0, *args, bool(self.chaining), bool(self.swap),
+                float(self.exact_max_pairs))  # fmt: skip
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled exact path for ``view``, or None without one."""

@@ -279,12 +279,14 @@ class Hungarian(MatrixDispatcher):
         """What a compiled fleet loop needs to call the small path itself.
 
         Returns:
-            ``(kind, all_pairs, nearest_entrance, entrance_distance, chaining,
-            swap, max_pairs)``, ``kind`` 1 (``policies.fleet_loop.HUNGARIAN``;
-            ``swap`` and ``max_pairs`` unused): :meth:`assign` on ``view`` is
-            then :func:`~policies.dispatch.hungarian_kernels.hungarian_small`
-            over the view's arrays, wherever that call answers (it declines
-            ties and large instances), while no robot is unavailable. None
+            ``(kind, all_pairs, cell_order, robot_cell, robot_load,
+            nearest_entrance, entrance_distance, chaining, swap, max_pairs)``,
+            ``kind`` 1 (``policies.fleet_loop.HUNGARIAN``; ``swap`` and
+            ``max_pairs`` unused): :meth:`assign` on ``view`` is then
+            :func:`~policies.dispatch.hungarian_kernels.hungarian_small` with
+            these and the view's ``order_cell``, wherever that call answers
+            (it declines ties and large instances), while no robot is
+            unavailable. None
             when :meth:`assign` or :meth:`columns` is a subclass's own, or
             there is no compiled small path on this floor.
         """
@@ -293,9 +295,7 @@ class Hungarian(MatrixDispatcher):
         args = self._kernel_args(view)
         if args is None:
             return None
-        all_pairs, _, _, _, nearest_entrance, entrance_distance = args
-        return (1, all_pairs, nearest_entrance, entrance_distance, bool(self.chaining),
-                False, 0.0)  # fmt: skip
+        return (1, *args, bool(self.chaining), False, 0.0)
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled small path for ``view``, or None without one."""
