@@ -3,7 +3,7 @@
 For each scenario (``seed-replica``, ``seed-replica-congested``) it simulates
 ``--days`` days and writes the run folder the way ``whsim run`` does: without
 figures after the finished days :class:`whsim.cli.run.PartialWrites` picks
-(a second of simulating apart and at most 5 % of it; never
+(two seconds of simulating apart and at most 5 % of it; never
 the last day) and once at the end with them. It prints, per day:
 
 * ``simulate``: seconds of simulation (the engine alone);

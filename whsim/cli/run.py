@@ -105,7 +105,10 @@ class PartialWrites:
     simulating. At the seed's scale a day simulates in about 0.1 s and a
     write of its tables costs nearly as much: writing after every day would
     double a run. The default share, a twentieth, leaves room for the final
-    write within a tenth of the simulating (issue 14's budget for reports).
+    write within a tenth of the simulating (issue 14's budget for reports);
+    the default ``every``, 2 s, is what a first write of about 0.1 s (a
+    seed-scale folder, the process's one-time costs included) needs to stay
+    within that share too.
     A day that takes longer than ``every`` (a large floor) is written as soon
     as it is done. A Ctrl-C or SIGTERM writes every finished day (the
     caller's except path); only a kill that skips that (``kill -9``, power
@@ -118,7 +121,7 @@ class PartialWrites:
         share: The most the partial writes may cost, as a share of simulating.
     """
 
-    def __init__(self, days: int, every: float = 1.0, share: float = 0.05) -> None:
+    def __init__(self, days: int, every: float = 2.0, share: float = 0.05) -> None:
         self.days = int(days)
         self.every = float(every)
         self.share = float(share)
