@@ -233,3 +233,30 @@ def test_the_loop_stops_where_run_until_does() -> None:
         assert sliced.world.now < t
     assert_same_day(straight, sliced.result())
     assert sliced.ticks_compiled > 0
+
+
+@needs_numba
+def test_a_navigator_pickled_after_use_draws_from_its_own_stream() -> None:
+    # The compiled patience call holds the stream's memory addresses: a copy
+    # (compare sends policies to its workers) must take its own, not the old.
+    import pickle
+
+    from test_fast_tick import random_states
+
+    context = PolicyContext(idle_return=False, horizon=100, day=1)
+    for seed in range(6):
+        nav = None
+        for w, rng in random_states(seed, ticks=20):
+            view = w.view
+            if nav is None:
+                nav = ShortestPath()
+                nav.reset(view, np.random.default_rng(seed), context)
+            w._blocked_streak[:] = rng.integers(0, view.patience + 2, w.n_robots)
+            goals = w.goals()
+            twin = pickle.loads(pickle.dumps(nav))
+            assert twin._fast is None
+            got, want = twin.moves(view, goals), nav.moves(view, goals)
+            assert got.tolist() == want.tolist()
+            assert twin._rng.bit_generator.state == nav._rng.bit_generator.state
+            assert twin._rng is not nav._rng
+            w._blocked_streak[:] = 0

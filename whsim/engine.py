@@ -20,9 +20,9 @@ day costs a fraction of its 64,800 ticks. Likewise, a tick that no other event
 precedes (no arrival, human move or end of ``run_until`` due by then) runs
 straight after the previous one, without a trip through the event queue;
 with ASNAS (with or without swap) or Hungarian and the shortest-path
-navigator, such a chain of ticks is one compiled call (:mod:`policies.fleet_loop`), the same
-kernels in the same order, so the tables are again those of ticking every
-step (tested).
+navigator, such a chain of ticks is one compiled call
+(:mod:`policies.fleet_loop`), the same kernels in the same order, so the
+tables are again those of ticking every step (tested).
 
 Randomness: ``SeedSequence(scenario.seed, spawn_key=(k,))`` is day k's seed
 (k = 1..N), i.e. the k-th child of the scenario seed; its children are the
@@ -253,11 +253,13 @@ class DayEngine:
         steady = getattr(self.navigator, "steady_ticks", None)
         if not (chain and getattr(self.dispatcher, "pure", False)) or self.operations is not None:
             steady = None
-        # ASNAS or Hungarian with shortest-path: chained ticks in one compiled call (see
-        # policies.fleet_loop); it needs the chain, as the observer does not.
-        fleet = fleet_loop.build(world, self.dispatcher, self.navigator, self.idle_return)
-        if not chain:
-            fleet = None
+        # ASNAS or Hungarian with shortest-path: chained ticks in one compiled
+        # call (policies.fleet_loop); an observer needs each tick on its own.
+        fleet = (
+            fleet_loop.build(world, self.dispatcher, self.navigator, self.idle_return)
+            if chain
+            else None
+        )
         while self._next_tick < horizon:
             t = self._next_tick
             if self.skip_idle and not world.has_work(self.idle_return) and not self._nav_busy():

@@ -44,7 +44,7 @@ class ShortestPath:
         self.give_way = give_way
         self._rng = np.random.default_rng(0)
         self._backed: dict[int, int] = {}
-        self._fast: tuple | None = None  # (view, arguments of the compiled usual tick)
+        self._fast: tuple | None = None  # (view, arguments of the compiled tick, rng)
         self._table: tuple | None = None  # (layout, its first-move table)
         self._backed_to = np.empty(0, dtype=np.int64)  # the compiled path's _backed
         self._last_plan = _PLAN_PATIENCE  # _plan's answer last tick (see steady_ticks)
@@ -84,9 +84,18 @@ class ShortestPath:
         back through :meth:`planned`.
         """
         fast = self._fast
-        if fast is None or fast[0] is not view:
-            fast = self._fast = (view, self._fast_args(view))
+        if fast is None or fast[0] is not view or fast[2] is not self._rng:
+            # Kept with the generator whose addresses the patience call holds,
+            # so they stay valid (and a new generator is taken at once).
+            fast = self._fast = (view, self._fast_args(view), self._rng)
         return fast[1]
+
+    def __getstate__(self) -> dict:
+        """Pickle without the compiled call's arguments: they hold this
+        process's memory addresses (the policy stream's), rebuilt on use."""
+        state = self.__dict__.copy()
+        state["_fast"] = None
+        return state
 
     def planned(self, status: int) -> None:
         """Take the status of the last plan made outside :meth:`moves` (a
