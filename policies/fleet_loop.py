@@ -197,8 +197,8 @@ class CompiledFleet:
             self._assignment, self._goal, self._acts, out,
         )  # fmt: skip
         ticks = nxt - t
-        if not ticks:
-            return FleetRun(t, 0, why == BEFORE, None)
+        if not ticks:  # it left tick t itself to the engine
+            return FleetRun(t, 0, True, None)
         world.note_compiled_ticks(nxt - 1, picked, why == FROZEN_TICK)
         self.navigator.planned(status)
         return FleetRun(

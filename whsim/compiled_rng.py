@@ -31,17 +31,16 @@ def stream(rng: np.random.Generator) -> tuple[int, int]:
     return int(ctypes.cast(c.next_uint32, ctypes.c_void_p).value), int(c.state_address)
 
 
-def _next_uint32_py(fn: int, state: int) -> int:
-    """The next 32-bit draw of the stream (the Python face of the compiled call)."""
-    call = ctypes.CFUNCTYPE(ctypes.c_uint32, ctypes.c_void_p)(fn)
-    return int(call(ctypes.c_void_p(state)))
-
-
-_next_uint32 = _next_uint32_py
+def _next_uint32(fn: int, state: int) -> int:
+    """The next 32-bit draw of the stream; compiled code only (replaced below)."""
+    raise RuntimeError("whsim.compiled_rng draws inside numba-compiled code only")
 
 
 def below(rng_stream, n):
-    """``Generator.integers(n)`` for ``1 <= n < 2**32``, from ``rng_stream`` (:func:`stream`)."""
+    """``Generator.integers(n)`` for ``1 <= n < 2**32``, from ``rng_stream`` (:func:`stream`).
+
+    Compiled code only (a numba function called from another).
+    """
     fn, state = rng_stream[0], rng_stream[1]
     rng = np.uint64(n - 1)
     if rng == 0:
