@@ -171,6 +171,7 @@ CASES = [
     ("seed-replica-fleet-6", None, 8_000),
     ("seed-replica-chaining-no-give-way", None, 20_000),
     ("aisles", None, 3_000),
+    ("pick-station", None, 10_000),  # robots dwell at the station (handling by the arm policy)
 ]
 
 
@@ -184,6 +185,8 @@ def day_without_the_loop(monkeypatch, scenario, day: int, policy: str | None):
 @needs_numba
 @pytest.mark.parametrize(("case", "policy", "horizon"), CASES)
 def test_fleet_loop_day_equals_the_python_ticks(monkeypatch, case, policy, horizon) -> None:
+    if case == "pick-station":
+        pytest.importorskip("torch")  # the arm policy sets the handling times
     scenario = scenario_case(case).model_copy(update={"horizon": horizon})
     fast = simulate_day(scenario, 2, policy)
     plain = day_without_the_loop(monkeypatch, scenario, 2, policy)
