@@ -44,7 +44,15 @@ from whsim.world_kernel import (
     step_kernel,
 )
 
-__all__ = ["COMPILED", "CompiledFleet", "FleetRun", "build", "run_ticks"]
+__all__ = [
+    "COMPILED",
+    "CompiledFleet",
+    "FleetRun",
+    "asnas_ticks",
+    "build",
+    "hungarian_ticks",
+    "run_ticks",
+]
 
 # The dispatcher's compiled path (the first entry of its compiled_exact()).
 ASNAS = 0  # asnas_kernels.asnas_exact
@@ -59,40 +67,27 @@ BEFORE = 3  # the next tick is the engine's to compute (see the module docstring
 _NO_FLAGS = np.zeros(0, dtype=np.bool_)
 
 
-def run_ticks(
-    t,
-    end,
-    skip_idle,
-    idle_return,
-    n_waiting,
-    n_orders,
-    dispatch,
-    order_cell,
-    plan,
-    patience_args,
-    step,
-    goals_args,
-    assignment,
-    goal,
-    acts,
-    out,
-):
+def run_ticks(kind, clock, dispatch, order_cell, plan, patience_args, step, goals_args, scratch):
     """Compute ticks ``t, t + 1, ...`` before ``end`` as the engine's tick does.
 
     Args:
-        t: The first tick (always computed unless the engine must compute it).
-        end: The first tick not to compute.
-        skip_idle: Stop before a tick with no work (the engine sleeps then).
-        idle_return: Idle robots park at entrances (the goals' rule).
-        n_waiting: Orders waiting now.
-        n_orders: Orders that have arrived.
+        kind: The dispatcher's compiled path, ``dispatch[0]`` (``ASNAS``,
+            ``HUNGARIAN``); compiled code calls this through
+            :func:`asnas_ticks` or :func:`hungarian_ticks`, which fix it, so
+            that each compiles only its own dispatcher's kernel.
+        clock: ``(t, end, skip_idle, idle_return, n_waiting, n_orders)``: the
+            first tick (always computed unless the engine must compute it),
+            the first tick not to compute, whether to stop before a tick
+            with no work (the engine sleeps then), the goals' idle rule
+            (idle robots park at entrances), the orders waiting now and the
+            orders that have arrived.
         dispatch: The dispatcher's ``compiled_exact`` tuple (``Asnas`` or ``Hungarian``).
         order_cell: The view's ``order_cell`` (rebound as the orders grow).
         plan, patience_args: :meth:`ShortestPath.compiled_plan`'s two tuples.
         step: The world's step-kernel arguments (:meth:`World.compiled_arrays`).
         goals_args: The world's goals-kernel arguments (the same).
-        assignment, goal, acts: Per-robot scratch.
-        out: The outcome block of the last tick (five rows of flags).
+        scratch: ``(assignment, goal, acts, out)``: per-robot scratch, and the
+            outcome block of the last tick (five rows of flags).
 
     Returns:
         ``(next tick, why it stopped, the last plan's status, pickups made)``;
@@ -100,7 +95,9 @@ def run_ticks(
     """
     # The dispatcher reads the view's arrays, as its own assign does (so the
     # compiled kernels are the ones its Python path uses); the world its own.
-    kind, all_pairs, cell_order, cells, load = dispatch[:5]
+    t, end, skip_idle, idle_return, n_waiting, n_orders = clock
+    assignment, goal, acts, out = scratch
+    _, all_pairs, cell_order, cells, load = dispatch[:5]
     nearest_entrance, entrance_distance, chaining, swap, max_pairs = dispatch[5:]
     robots = step[0]
     order_status = step[15]
@@ -144,6 +141,16 @@ def run_ticks(
         picked_all += picked
         n_waiting -= picked
     return t, END, status, picked_all
+
+
+def asnas_ticks(clock, dispatch, order_cell, plan, patience, step, goals, scratch):
+    """:func:`run_ticks` for ASNAS (with or without swap)."""
+    return run_ticks(ASNAS, clock, dispatch, order_cell, plan, patience, step, goals, scratch)
+
+
+def hungarian_ticks(clock, dispatch, order_cell, plan, patience, step, goals, scratch):
+    """:func:`run_ticks` for Hungarian."""
+    return run_ticks(HUNGARIAN, clock, dispatch, order_cell, plan, patience, step, goals, scratch)
 
 
 @dataclass(frozen=True)
@@ -191,11 +198,12 @@ class CompiledFleet:
         if dispatch is None or plan is None or arrays is None:
             return FleetRun(t, 0, True, None)
         out = np.empty((5, world.n_robots), dtype=bool)
-        nxt, why, status, picked = run_ticks(
-            t, end, skip_idle, self.idle_return, world.n_waiting, world.n_orders,
-            dispatch, view.order_cell, plan[0], plan[1], arrays[0], arrays[1],
-            self._assignment, self._goal, self._acts, out,
-        )  # fmt: skip
+        ticks_of = asnas_ticks if dispatch[0] == ASNAS else hungarian_ticks
+        clock = (t, end, skip_idle, self.idle_return, world.n_waiting, world.n_orders)
+        scratch = (self._assignment, self._goal, self._acts, out)
+        nxt, why, status, picked = ticks_of(
+            clock, dispatch, view.order_cell, *plan, arrays[0], arrays[1], scratch
+        )
         ticks = nxt - t
         if not ticks:  # it left tick t itself to the engine
             return FleetRun(t, 0, True, None)
@@ -244,7 +252,11 @@ try:  # compiled: the loop runs every tick of a seed-scale day
 
     kernels = (asnas_kernels, hungarian_kernels, world_kernel)
     if all(k.COMPILED for k in kernels) and shortest_path._COMPILED:
-        run_ticks = njit(cache=True)(run_ticks)
+        # Inlined into each wrapper with its kind fixed, so numba prunes the
+        # other dispatcher's branch (and never compiles its kernel there).
+        run_ticks = njit(cache=True, inline="always")(run_ticks)
+        asnas_ticks = njit(cache=True)(asnas_ticks)
+        hungarian_ticks = njit(cache=True)(hungarian_ticks)
         COMPILED = True
 except ImportError:  # pragma: no cover - numba is a core dependency
     pass
