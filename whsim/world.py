@@ -374,12 +374,17 @@ class World:
         goal = np.empty(self.n_robots, dtype=np.int64)
         args = self._goals_args
         if args is None:
-            lay = self.layout
-            cells = (self._occupancy, self._cell_capacity, self._human_at, self._count)
-            args = (self._order_cell, self._robots, lay.nearest_entrance, lay.is_entrance)
-            args = self._goals_args = (*args, lay.neighbors, *cells)
+            args = self._goals_args = self._goals_kernel_args()
         _k.goals_kernel(idle_return, goal, *args)
         return goal
+
+    def _goals_kernel_args(self) -> tuple:
+        """The arguments of :func:`~whsim.world_kernel.goals_kernel` after its first two
+        (kept like :meth:`_kernel_args`, and dropped with it when the orders grow)."""
+        lay = self.layout
+        cells = (self._occupancy, self._cell_capacity, self._human_at, self._count)
+        args = (self._order_cell, self._robots, lay.nearest_entrance, lay.is_entrance)
+        return (*args, lay.neighbors, *cells)
 
     def _goals_arrays(self, idle_return: bool) -> np.ndarray:
         """:meth:`goals` in numpy: the reference the compiled loop is tested against."""
@@ -498,7 +503,7 @@ class World:
         if self._step_args is None:
             self._step_args = self._kernel_args()
         if self._goals_args is None:
-            self.goals()  # takes them
+            self._goals_args = self._goals_kernel_args()
         return self._step_args, self._goals_args
 
     def note_compiled_ticks(self, now: float, picked: int, frozen: bool) -> None:

@@ -957,6 +957,19 @@ class MatrixDispatcher(abc.ABC):
     def columns(self, cost: np.ndarray) -> np.ndarray:
         """The column (order) of each robot, or -1: each dispatcher's own rule."""
 
+    def _compiled_call(
+        self, view: WorldView, kind: int, own_assign: object, swap: bool, max_pairs: float
+    ) -> tuple | None:
+        """A subclass's ``compiled_exact`` tuple: ``(kind, *kernel arguments,
+        chaining, swap, max_pairs)``, or None when ``assign`` is not
+        ``own_assign`` (a subclass's own) or ``_kernel_args`` has none."""
+        if type(self).assign is not own_assign:
+            return None
+        args = self._kernel_args(view)
+        if args is None:
+            return None
+        return (kind, *args, bool(self.chaining), bool(swap), float(max_pairs))
+
     def columns_at_scale(self, cost: np.ndarray) -> np.ndarray:
         """:meth:`columns` on the pruned path; by default the same rule.
 
@@ -1109,13 +1122,7 @@ class Asnas(MatrixDispatcher):
             when :meth:`assign` or :meth:`columns` is a subclass's own, or
             there is no compiled exact path on this floor.
         """
-        if type(self).assign is not Asnas.assign:
-            return None
-        args = self._kernel_args(view)
-        if args is None:
-            return None
-        return (0, *args, bool(self.chaining), bool(self.swap),
-                float(self.exact_max_pairs))  # fmt: skip
+        return self._compiled_call(view, 0, Asnas.assign, self.swap, self.exact_max_pairs)
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled exact path for ``view``, or None without one."""

@@ -286,16 +286,10 @@ class Hungarian(MatrixDispatcher):
             :func:`~policies.dispatch.hungarian_kernels.hungarian_small` with
             these and the view's ``order_cell``, wherever that call answers
             (it declines ties and large instances), while no robot is
-            unavailable. None
-            when :meth:`assign` or :meth:`columns` is a subclass's own, or
-            there is no compiled small path on this floor.
+            unavailable. None when :meth:`assign` or :meth:`columns` is a
+            subclass's own, or there is no compiled small path on this floor.
         """
-        if type(self).assign is not Hungarian.assign:
-            return None
-        args = self._kernel_args(view)
-        if args is None:
-            return None
-        return (1, *args, bool(self.chaining), False, 0.0)
+        return self._compiled_call(view, 1, Hungarian.assign, False, 0.0)
 
     def _kernel_args(self, view: WorldView) -> tuple | None:
         """The fixed arguments of the compiled small path for ``view``, or None without one."""
